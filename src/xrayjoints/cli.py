@@ -132,6 +132,36 @@ def _run_place(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+# --------------------------------------------------------------------------- synth
+def _add_synth(sub: argparse._SubParsersAction) -> None:
+    from .synth import FORMATS, PRESETS
+
+    p = sub.add_parser(
+        "synth",
+        help="phantom hand radiographs with ground truth",
+        description="Write phantom radiographs with their truth landmarks.csv, lengths.csv, "
+        "spacing.csv and manifest.json.",
+    )
+    p.add_argument("outdir", help="output folder")
+    p.add_argument("-n", type=_positive_int, default=10, help="number of images (default 10)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--preset", choices=PRESETS, default="realistic")
+    p.add_argument("--format", choices=[*FORMATS, "mixed"], default="png16", dest="fmt")
+    p.set_defaults(func=_run_synth)
+
+
+def _run_synth(args: argparse.Namespace) -> int:
+    from .synth import write_phantoms
+
+    truth = write_phantoms(args.outdir, args.n, seed=args.seed, preset=args.preset, fmt=args.fmt)
+    print(
+        f"wrote {args.n} {args.preset} phantoms ({args.fmt}) and {len(truth)} truth landmarks "
+        f"to {args.outdir}",
+        file=sys.stderr,
+    )
+    return EXIT_OK
+
+
 # --------------------------------------------------------------------------- helpers
 def write_csv_atomic(table: pd.DataFrame, path: Path) -> None:
     """Write a CSV through a temporary file and a rename, so it is never half written."""
@@ -140,7 +170,7 @@ def write_csv_atomic(table: pd.DataFrame, path: Path) -> None:
     atomic_write_csv(table, path)
 
 
-_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_add_stats, _add_place]
+_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_add_stats, _add_place, _add_synth]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,279 @@
+"""The radiograph loader: formats, bit depths, DICOM display logic, spacing, errors."""
+
+from __future__ import annotations
+
+import os
+import warnings
+
+import cv2
+import numpy as np
+import pytest
+import tifffile
+from PIL import Image
+
+from xrayjoints.errors import ImageReadError, InputError, XrayJointsWarning
+from xrayjoints.io import load_radiograph, read_spacing_table, spacing_for
+
+from ._images import gradient, png_claiming, write_dicom
+
+
+class TestRaster:
+    @pytest.mark.parametrize(("dtype", "bits"), [(np.uint8, 8), (np.uint16, 16)])
+    def test_png(self, tmp_path, dtype, bits):
+        arr = gradient(dtype=dtype)
+        cv2.imwrite(str(tmp_path / "a.png"), arr)
+        rg = load_radiograph(tmp_path / "a.png")
+        assert rg.pixels.dtype == np.float32
+        assert rg.meta["bit_depth"] == bits
+        np.testing.assert_allclose(rg.pixels, arr / np.iinfo(dtype).max, atol=1e-6)
+        assert rg.spacing_mm is None
+        assert rg.side is None
+
+    def test_png_12_bit_in_16(self, tmp_path):
+        arr = (gradient(dtype=np.uint16) >> 4).astype(np.uint16)  # values < 4096
+        cv2.imwrite(str(tmp_path / "a.png"), arr)
+        rg = load_radiograph(tmp_path / "a.png")
+        assert rg.meta["bit_depth"] == 12
+        np.testing.assert_allclose(rg.pixels, arr / 4095, atol=1e-6)
+
+    def test_jpeg(self, tmp_path):
+        arr = gradient()
+        cv2.imwrite(str(tmp_path / "a.jpg"), arr, [cv2.IMWRITE_JPEG_QUALITY, 100])
+        rg = load_radiograph(tmp_path / "a.jpg")
+        np.testing.assert_allclose(rg.pixels, arr / 255, atol=3 / 255)
+
+    def test_tiff16_with_resolution(self, tmp_path):
+        arr = gradient(dtype=np.uint16)
+        tifffile.imwrite(
+            tmp_path / "a.tif", arr, resolution=(100.0, 100.0), resolutionunit="CENTIMETER"
+        )
+        rg = load_radiograph(tmp_path / "a.tif")
+        assert rg.spacing_mm == pytest.approx(0.1)
+        np.testing.assert_allclose(rg.pixels, arr / 65535, atol=1e-6)
+
+    def test_tiff_miniswhite_is_inverted(self, tmp_path):
+        arr = gradient()
+        tifffile.imwrite(tmp_path / "a.tif", arr, photometric="miniswhite")
+        rg = load_radiograph(tmp_path / "a.tif")
+        np.testing.assert_allclose(rg.pixels, (arr.max() - arr) / 255, atol=1e-6)
+
+    def test_tiff_without_unit_has_no_spacing(self, tmp_path):
+        tifffile.imwrite(tmp_path / "a.tif", gradient(dtype=np.uint16))
+        assert load_radiograph(tmp_path / "a.tif").spacing_mm is None
+
+    def test_rgb_grey_warns(self, tmp_path):
+        arr = gradient()
+        cv2.imwrite(str(tmp_path / "a.png"), np.dstack([arr] * 3))
+        with pytest.warns(XrayJointsWarning, match="grey"):
+            rg = load_radiograph(tmp_path / "a.png")
+        np.testing.assert_allclose(rg.pixels, arr / 255, atol=1e-6)
+
+    def test_rgba_grey_warns(self, tmp_path):
+        arr = gradient()
+        cv2.imwrite(str(tmp_path / "a.png"), np.dstack([arr] * 3 + [np.full_like(arr, 255)]))
+        with pytest.warns(XrayJointsWarning):
+            load_radiograph(tmp_path / "a.png")
+
+    def test_palette_grey(self, tmp_path):
+        arr = gradient()
+        im = Image.fromarray(arr, mode="L").convert("P")
+        im.putpalette([v for i in range(256) for v in (i, i, i)])
+        im.save(tmp_path / "a.png")
+        with pytest.warns(XrayJointsWarning):
+            rg = load_radiograph(tmp_path / "a.png")
+        assert rg.shape == arr.shape
+
+    def test_colour_refused(self, tmp_path):
+        arr = gradient()
+        cv2.imwrite(str(tmp_path / "a.png"), np.dstack([arr, arr // 2, 255 - arr]))
+        with pytest.raises(ImageReadError, match="colour") as info:
+            load_radiograph(tmp_path / "a.png")
+        assert info.value.code == "not-greyscale"
+        assert "a.png" in str(info.value)
+
+    def test_user_spacing_overrides(self, tmp_path):
+        tifffile.imwrite(
+            tmp_path / "a.tif",
+            gradient(dtype=np.uint16),
+            resolution=(100.0, 100.0),
+            resolutionunit="CENTIMETER",
+        )
+        assert load_radiograph(tmp_path / "a.tif", spacing_mm=0.2).spacing_mm == 0.2
+        with pytest.raises(InputError):
+            load_radiograph(tmp_path / "a.tif", spacing_mm=-1)
+
+
+class TestDicom:
+    def test_mono1_equals_mono2(self, tmp_path):
+        arr = gradient(dtype=np.uint16) >> 4
+        a = load_radiograph(write_dicom(tmp_path / "a.dcm", arr, bits_stored=12))
+        b = load_radiograph(
+            write_dicom(tmp_path / "b.dcm", 4095 - arr, photometric="MONOCHROME1", bits_stored=12)
+        )
+        np.testing.assert_allclose(a.pixels, b.pixels, atol=1e-6)
+        assert a.meta["photometric"] == "MONOCHROME2"
+        assert b.meta["photometric"] == "MONOCHROME1"
+        np.testing.assert_allclose(a.pixels, arr / 4095, atol=1e-6)
+
+    def test_spacing_precedence(self, tmp_path):
+        arr = gradient(dtype=np.uint16)
+        a = load_radiograph(
+            write_dicom(
+                tmp_path / "a.dcm", arr, pixel_spacing=(0.1, 0.1), imager_spacing=(0.2, 0.2)
+            )
+        )
+        assert a.spacing_mm == pytest.approx(0.1)
+        b = load_radiograph(
+            write_dicom(
+                tmp_path / "b.dcm",
+                arr,
+                pixel_spacing=None,
+                imager_spacing=(0.2, 0.2),
+                magnification=1.25,
+            )
+        )
+        assert b.spacing_mm == pytest.approx(0.16)
+        c = load_radiograph(write_dicom(tmp_path / "c.dcm", arr, pixel_spacing=None))
+        assert c.spacing_mm is None
+        d = load_radiograph(tmp_path / "a.dcm", spacing_mm=0.5)
+        assert d.spacing_mm == 0.5
+
+    @pytest.mark.parametrize(("code", "side"), [("L", "left"), ("R", "right")])
+    def test_laterality(self, tmp_path, code, side):
+        rg = load_radiograph(
+            write_dicom(tmp_path / "a.dcm", gradient(dtype=np.uint16), laterality=code)
+        )
+        assert rg.side == side
+
+    def test_rescale_applied(self, tmp_path):
+        arr = gradient(dtype=np.uint16) >> 4
+        rg = load_radiograph(
+            write_dicom(tmp_path / "a.dcm", arr, bits_stored=12, slope=-1.0, intercept=4095)
+        )
+        # a negative slope turns the stored values round: the result is the inverted image
+        plain = load_radiograph(write_dicom(tmp_path / "b.dcm", arr, bits_stored=12))
+        assert np.corrcoef(rg.pixels.ravel(), plain.pixels.ravel())[0, 1] < -0.99
+
+    def test_window_applied(self, tmp_path):
+        arr = gradient(dtype=np.uint16) >> 4
+        rg = load_radiograph(
+            write_dicom(tmp_path / "a.dcm", arr, bits_stored=12, window=(2000, 400))
+        )
+        # outside the window the pixels clip to the ends of the range
+        assert (rg.pixels <= 1e-6).mean() > 0.2
+        assert (rg.pixels >= 1 - 1e-6).mean() > 0.2
+
+    @pytest.mark.parametrize("kind", ["rle", "j2k"])
+    def test_compressed_lossless(self, tmp_path, kind):
+        arr = gradient(128, 96, dtype=np.uint16)
+        rg = load_radiograph(write_dicom(tmp_path / "a.dcm", arr, bits_stored=16, compress=kind))
+        np.testing.assert_allclose(rg.pixels, arr / 65535, atol=1e-6)
+
+    def test_jpeg_baseline(self, tmp_path):
+        arr = gradient()
+        rg = load_radiograph(write_dicom(tmp_path / "a.dcm", arr, compress="jpeg-baseline"))
+        np.testing.assert_allclose(rg.pixels, arr / 255, atol=4 / 255)
+
+    def test_multi_frame_refused(self, tmp_path):
+        with pytest.raises(ImageReadError, match="multi-frame") as info:
+            load_radiograph(write_dicom(tmp_path / "a.dcm", gradient(dtype=np.uint16), frames=3))
+        assert info.value.code == "multi-frame"
+
+    def test_no_pixel_data(self, tmp_path):
+        with pytest.raises(ImageReadError, match="without pixel data") as info:
+            load_radiograph(write_dicom(tmp_path / "a.dcm", gradient(), pixels=False))
+        assert info.value.code == "no-pixel-data"
+
+
+class TestErrors:
+    def test_empty(self, tmp_path):
+        (tmp_path / "a.png").write_bytes(b"")
+        with pytest.raises(ImageReadError, match="empty") as info:
+            load_radiograph(tmp_path / "a.png")
+        assert info.value.code == "empty-file"
+
+    @pytest.mark.parametrize("ext", [".png", ".jpg", ".tif"])
+    def test_truncated(self, tmp_path, ext):
+        arr = gradient(200, 200)
+        if ext == ".tif":
+            tifffile.imwrite(tmp_path / f"a{ext}", arr)
+        else:
+            cv2.imwrite(str(tmp_path / f"a{ext}"), arr)
+        data = (tmp_path / f"a{ext}").read_bytes()
+        (tmp_path / f"a{ext}").write_bytes(data[: len(data) // 3])
+        with pytest.raises(ImageReadError) as info:
+            load_radiograph(tmp_path / f"a{ext}")
+        assert info.value.code == "unreadable"
+        assert f"a{ext}" in str(info.value)
+
+    def test_random_bytes(self, tmp_path):
+        (tmp_path / "a.png").write_bytes(np.random.default_rng(1).bytes(5000))
+        with pytest.raises(ImageReadError, match="not a PNG, JPEG, TIFF or DICOM"):
+            load_radiograph(tmp_path / "a.png")
+
+    def test_text_named_dcm(self, tmp_path):
+        (tmp_path / "a.dcm").write_text("this is not a DICOM file\n" * 20)
+        with pytest.raises(ImageReadError) as info:
+            load_radiograph(tmp_path / "a.dcm")
+        assert info.value.code == "unreadable"
+
+    def test_decompression_bomb(self, tmp_path):
+        with pytest.raises(ImageReadError, match="refused before decoding") as info:
+            load_radiograph(png_claiming(tmp_path / "bomb.png", 100_000, 100_000))
+        assert info.value.code == "too-large"
+
+    def test_huge_dicom_header(self, tmp_path):
+        p = write_dicom(tmp_path / "a.dcm", gradient(dtype=np.uint16))
+        import pydicom
+
+        ds = pydicom.dcmread(p)
+        ds.Rows = 60000
+        ds.Columns = 60000
+        ds.save_as(p)
+        with pytest.raises(ImageReadError) as info:
+            load_radiograph(p)
+        assert info.value.code == "too-large"
+
+    @pytest.mark.parametrize("value", [0, 255])
+    def test_constant(self, tmp_path, value):
+        cv2.imwrite(str(tmp_path / "a.png"), np.full((20, 20), value, np.uint8))
+        with pytest.raises(ImageReadError, match="constant") as info:
+            load_radiograph(tmp_path / "a.png")
+        assert info.value.code == "constant-image"
+
+    @pytest.mark.skipif(os.name != "posix" or os.geteuid() == 0, reason="root reads any file")
+    def test_permission(self, tmp_path):
+        p = tmp_path / "a.png"
+        cv2.imwrite(str(p), gradient())
+        p.chmod(0)
+        with pytest.raises(ImageReadError) as info:
+            load_radiograph(p)
+        assert info.value.code == "permission-denied"
+
+    def test_folder(self, tmp_path):
+        with pytest.raises(ImageReadError, match="folder"):
+            load_radiograph(tmp_path)
+
+
+class TestSpacingTable:
+    def test_read_and_lookup(self, tmp_path):
+        p = tmp_path / "spacing.csv"
+        p.write_text("image,spacing_mm\nsub/a.png,0.1\nb.dcm,0.2\n")
+        table = read_spacing_table(p)
+        assert spacing_for(table, "sub/a.png") == 0.1
+        assert spacing_for(table, "other/a.png") == 0.1  # by file name
+        assert spacing_for(table, "b.png") == 0.2  # by stem
+        assert spacing_for(table, "c.png") is None
+
+    def test_bad_value(self, tmp_path):
+        p = tmp_path / "spacing.csv"
+        p.write_text("image,spacing_mm\na.png,zero\n")
+        with pytest.raises(InputError, match="line 2"):
+            read_spacing_table(p)
+
+
+def test_no_warning_for_plain_grey(tmp_path):
+    cv2.imwrite(str(tmp_path / "a.png"), gradient())
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        load_radiograph(tmp_path / "a.png")
