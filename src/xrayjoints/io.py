@@ -80,7 +80,7 @@ class Radiograph:
 
 # --------------------------------------------------------------------------- sniffing
 def sniff_format(head: bytes, suffix: str = "") -> str:
-    """Name the file format from its first bytes (and, for bare DICOM, its suffix).
+    r"""Name the file format from its first bytes (and, for bare DICOM, its suffix).
 
     Returns
     -------
@@ -89,7 +89,7 @@ def sniff_format(head: bytes, suffix: str = "") -> str:
 
     Examples
     --------
-    >>> sniff_format(b"\\x89PNG\\r\\n\\x1a\\n")
+    >>> sniff_format(b"\x89PNG\r\n\x1a\n")
     'png'
     """
     if head.startswith(b"\x89PNG\r\n\x1a\n"):

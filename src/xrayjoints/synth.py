@@ -330,8 +330,8 @@ def make_phantom(
     vmin = -45.0 * k  # the forearm leaves through the bottom edge
     if p["cut_finger"]:
         vmax -= rng.uniform(8, 20) * k
-    cols = int(math.ceil((umax - umin) / s))
-    rows = int(math.ceil((vmax - vmin) / s))
+    cols = math.ceil((umax - umin) / s)
+    rows = math.ceil((vmax - vmin) / s)
 
     def to_px(q: np.ndarray) -> np.ndarray:
         q = (np.asarray(q, dtype=float) * [mirror, 1]) @ rot.T
