@@ -1,0 +1,394 @@
+"""Digit axes: skeleton of the digits' mask (skan), finger identity, side, bone tracking.
+
+1. The mask of :mod:`xrayjoints.hand` is skeletonised (scikit-image) and its
+   graph built with skan. Every branch that ends in a free end point is a
+   fingertip candidate; its local width comes from the distance transform.
+2. Five candidates that look like fingers (wide, long, pointing away from
+   the hand) are chosen and ordered round the hand; the thumb is the end of
+   the arc whose direction departs most from the others. The side follows
+   from the thumb's position in a posteroanterior view.
+3. At full resolution each digit's axis is tracked from beyond the fingertip
+   into the palm along the bright bone ridge: at every step a profile across
+   the axis gives the bone's centre, so the axis follows the bones (through
+   the MCP into the metacarpal), not the soft-tissue silhouette.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+import pandas as pd
+from scipy import ndimage as ndi
+
+from .anatomy import FINGERS
+from .hand import HandMask
+
+__all__ = ["DigitAxis", "TipCandidate", "find_tips", "identify_fingers", "track_axis"]
+
+
+@dataclass
+class TipCandidate:
+    """A free end of the digits' skeleton, in working-image coordinates (row, col).
+
+    Attributes
+    ----------
+    tip : ndarray, shape (2,)
+        End point of the skeleton (about half a finger's width inside the skin).
+    direction : ndarray, shape (2,)
+        Unit vector from the tip towards the palm.
+    width : float
+        Finger width (twice the median distance to the background), working px.
+    length : float
+        Length of the skeleton branch, working px.
+    path : ndarray, shape (K, 2)
+        The branch, from the tip inwards.
+    score : float
+        How finger-like the candidate is.
+    """
+
+    tip: np.ndarray
+    direction: np.ndarray
+    width: float
+    length: float
+    path: np.ndarray
+    score: float = 0.0
+
+
+@dataclass
+class DigitAxis:
+    """One digit's axis at full resolution.
+
+    Attributes
+    ----------
+    finger : str
+        Canonical finger name.
+    points : ndarray, shape (N, 2)
+        (row, col) polyline from beyond the fingertip into the palm.
+    width : float
+        Finger width, full-resolution pixels.
+    tip_index : int
+        Index in `points` of the skeleton's tip (the skin lies a little distal).
+    confidence : float
+        Of the finger's identity (0-1).
+    """
+
+    finger: str
+    points: np.ndarray
+    width: float
+    tip_index: int = 0
+    confidence: float = 1.0
+    notes: list[str] = field(default_factory=list)
+
+
+def find_tips(hm: HandMask) -> list[TipCandidate]:
+    """Fingertip candidates: free ends of the digits' skeleton.
+
+    Parameters
+    ----------
+    hm : HandMask
+
+    Returns
+    -------
+    list of TipCandidate
+        Sorted by decreasing score.
+    """
+    from skan import Skeleton, summarize
+    from skimage.morphology import skeletonize
+
+    mask = hm.mask
+    if mask.sum() < 50:
+        return []
+    dist = cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, 5)
+    skel = skeletonize(mask)
+    if skel.sum() < 10:
+        return []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # skan/numba deprecation chatter
+        sk = Skeleton(skel)
+        table = summarize(sk, separator="_")
+        # prune short spurs (bumps of the outline) once, then rebuild
+        spur = (table.branch_type == 1) & (table.branch_distance < 2.0 * np.median(dist[skel]) + 2)
+        if spur.any() and (~spur).any():
+            sk = sk.prune_paths(np.flatnonzero(spur.to_numpy()))
+            table = summarize(sk, separator="_")
+    h, w = mask.shape
+    degrees = sk.degrees
+    cands: list[TipCandidate] = []
+    centre = np.array(ndi.center_of_mass(mask))
+    for i, row in enumerate(table.itertuples()):
+        if row.branch_type not in (0, 1):
+            continue
+        path = sk.path_coordinates(i).astype(float)
+        nodes = sk.path(i)
+        ends = [nodes[0], nodes[-1]]
+        deg = [degrees[e] for e in ends]
+        options = []
+        if deg[0] == 1:
+            options.append(path)
+        if deg[1] == 1:
+            options.append(path[::-1])
+        for p in options:
+            tip = p[0]
+            if min(tip[0], tip[1], h - 1 - tip[0], w - 1 - tip[1]) < 3:
+                continue  # the forearm or a cut finger leaves through the border
+            length = float(np.sum(np.hypot(*np.diff(p, axis=0).T))) if len(p) > 1 else 0.0
+            vals = dist[np.round(p[:, 0]).astype(int), np.round(p[:, 1]).astype(int)]
+            k = max(2, len(p))
+            core = vals[int(0.15 * k) : max(int(0.7 * k), int(0.15 * k) + 1)]
+            width = 2.0 * float(np.median(core)) if len(core) else 0.0
+            if width < 3 or length < 0.8 * width:
+                continue
+            span = p[min(len(p) - 1, max(2, int(1.5 * width)))] - tip
+            norm = float(np.hypot(*span))
+            if norm < 1e-6:
+                continue
+            direction = span / norm
+            outward = tip - centre
+            pointing = float(np.dot(-direction, outward) / (np.hypot(*outward) + 1e-9))
+            score = min(length / width, 2.5) + 2.0 * pointing
+            cands.append(TipCandidate(tip, direction, width, length, p, score))
+    cands.sort(key=lambda c: -c.score)
+    return cands
+
+
+def _angle_between(a: np.ndarray, b: np.ndarray) -> float:
+    c = float(np.clip(np.dot(a, b) / (np.linalg.norm(a) * np.linalg.norm(b) + 1e-12), -1, 1))
+    return math.degrees(math.acos(c))
+
+
+def identify_fingers(
+    cands: list[TipCandidate],
+) -> tuple[dict[str, TipCandidate], str | None, float]:
+    """Choose five fingertips and name them.
+
+    Parameters
+    ----------
+    cands : list of TipCandidate
+
+    Returns
+    -------
+    fingers : dict of str to TipCandidate
+        Up to five, by canonical name.
+    side : str or None
+        ``left`` or ``right`` (posteroanterior view), None when unsure.
+    confidence : float
+        Of the identification (0-1).
+    """
+    if not cands:
+        return {}, None, 0.0
+    good = _best_set(cands[:12])
+    if len(good) < 2:
+        return {}, None, 0.0
+    ref_w = float(np.median([c.width for c in good]))
+    # order round the hand: by angle of the tips seen from a point proximal to them
+    dirs = np.array([c.direction for c in good])
+    mean_dir = dirs.mean(axis=0)
+    mean_dir /= np.linalg.norm(mean_dir) + 1e-12
+    tips = np.array([c.tip for c in good])
+    pivot = tips.mean(axis=0) + mean_dir * 4.0 * ref_w
+    # angle of each tip seen from the pivot, measured from the fingers' mean direction
+    rel = tips - pivot
+    up = -mean_dir
+    perp = np.array([up[1], -up[0]])
+    ang = np.arctan2(rel @ perp, rel @ up)
+    order = [good[i] for i in np.argsort(ang)]
+    # the thumb is the end of the arc that departs most in direction, stands
+    # furthest from its neighbour and is wider than the others
+    ref = np.median(np.array([c.direction for c in order]), axis=0)
+
+    def thumbness(end: int, nb: int) -> float:
+        others = np.median([c.width for c in order[1:-1]]) if len(order) > 2 else ref_w
+        return (
+            _angle_between(order[end].direction, ref)
+            + 8.0 * float(np.linalg.norm(order[end].tip - order[nb].tip)) / ref_w
+            + 60.0 * math.log(order[end].width / others)
+        )
+
+    t_first, t_last = thumbness(0, 1), thumbness(-1, -2)
+    if len(order) == 5 or max(t_first, t_last) > 35.0:
+        if t_last > t_first:
+            order = order[::-1]
+        names = FINGERS[: len(order)]
+        confidence = min(1.0, abs(t_last - t_first) / 20.0)
+    else:  # no thumb among them (cut off, or hidden): index is the wider end
+        if order[-1].width > order[0].width:
+            order = order[::-1]
+        names = FINGERS[1 : 1 + len(order)]
+        confidence = min(1.0, abs(order[0].width / order[-1].width - 1) * 4)
+    fingers = dict(zip(names, order, strict=False))
+    # side: fingers point "up" along -direction; the thumb on the right => left hand (PA)
+    up = -mean_dir  # (drow, dcol)
+    right = np.array([up[1], -up[0]])  # rotate so that up=(-1,0) gives right=(0,1)
+    if "thumb" in fingers:
+        lateral = fingers["thumb"].tip - tips.mean(axis=0)
+    else:  # the index lies on the thumb's side
+        lateral = order[0].tip - order[-1].tip
+    side = "left" if float(np.dot(lateral, right)) > 0 else "right"
+    if len(order) < 5:
+        confidence *= 0.7
+    return fingers, side, confidence
+
+
+def _best_set(cands: list[TipCandidate]) -> list[TipCandidate]:
+    """Five fingertips, or four when a fifth would add less than a real finger does."""
+    five, s5 = _best_set_of(cands, 5)
+    four, s4 = _best_set_of(cands, 4)
+    if len(five) == 5 and s5 - s4 >= 4.0:
+        return five
+    return four if four else five
+
+
+def _best_set_of(cands: list[TipCandidate], size: int) -> tuple[list[TipCandidate], float]:
+    """The set of up to `size` candidates that looks most like the tips of one hand.
+
+    Fingers of one hand have similar widths, are wide (the soft tissue of a
+    digit, not a bone or a film edge), lie apart from each other and point
+    roughly the same way (the thumb up to about 60 degrees off).
+    """
+    from itertools import combinations
+
+    if not cands:
+        return [], -math.inf
+    k = min(size, len(cands))
+    w_max = max(c.width for c in cands)
+    best, best_score = [], -math.inf
+    for combo in combinations(range(len(cands)), k):
+        group = [cands[i] for i in combo]
+        widths = np.array([c.width for c in group])
+        tips = np.array([c.tip for c in group])
+        gaps = [np.linalg.norm(tips[i] - tips[j]) for i in range(k) for j in range(i + 1, k)]
+        if gaps and min(gaps) < 0.7 * float(np.median(widths)):
+            continue
+        dirs = np.array([c.direction for c in group])
+        med = np.median(dirs, axis=0)
+        devs = np.array([_angle_between(d, med) for d in dirs])
+        score = (
+            sum(c.score for c in group)
+            + 3.0 * float(np.sum(widths / w_max))
+            - 8.0 * float(np.std(np.log(widths)))
+            - 0.08 * float(np.sum(np.clip(devs - 40.0, 0, None)))
+        )
+        if score > best_score:
+            best, best_score = group, score
+    return best, best_score
+
+
+def _non_overlapping(cands: list[TipCandidate], ref_w: float) -> list[TipCandidate]:
+    kept: list[TipCandidate] = []
+    for c in cands:
+        if all(np.linalg.norm(c.tip - k.tip) > 0.8 * ref_w for k in kept):
+            kept.append(c)
+    return kept
+
+
+def _bilinear(img: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    return ndi.map_coordinates(img, [rows, cols], order=1, mode="nearest")
+
+
+def track_axis(
+    pixels: npt.NDArray[np.floating],
+    tip: np.ndarray,
+    direction: np.ndarray,
+    width: float,
+    *,
+    length: float,
+    tracked: float | None = None,
+    distal_margin: float = 0.9,
+) -> tuple[np.ndarray, int]:
+    """Follow a digit's bones from the fingertip towards the palm.
+
+    Parameters
+    ----------
+    pixels : ndarray, shape (M, N)
+        Full-resolution, bone-bright image.
+    tip : ndarray, shape (2,)
+        Start (row, col), full resolution.
+    direction : ndarray, shape (2,)
+        Unit vector towards the palm.
+    width : float
+        Finger width, full-resolution pixels.
+    length : float
+        Length of the axis proximal to `tip`, pixels.
+    tracked : float, optional
+        Follow the bone for this many pixels, then go straight on (the
+        proximal phalanx points at the MCP; in the palm a tracker would be
+        drawn to the neighbouring metacarpals). Default: all of `length`.
+    distal_margin : float, optional
+        The axis starts this many finger widths distal to `tip`.
+
+    Returns
+    -------
+    points : ndarray, shape (N, 2)
+        Smoothed (row, col) polyline, from distal to proximal, about one
+        sample per 0.05 finger widths.
+    tip_index : int
+        Index of `tip` in `points`.
+    """
+    h, w = pixels.shape
+    step = max(1.0, 0.05 * width)
+    half = 0.45 * width
+    offsets = np.linspace(-half, half, 31)
+    d = np.asarray(direction, float) / (np.linalg.norm(direction) + 1e-12)
+    p = np.asarray(tip, float).copy()
+    pts = [p.copy()]
+    n_steps = int(length / step)
+    n_tracked = int((length if tracked is None else tracked) / step)
+    for i in range(n_steps):
+        q = p + step * d
+        if not (0 <= q[0] <= h - 1 and 0 <= q[1] <= w - 1):
+            break
+        if i >= n_tracked:
+            if i == n_tracked and len(pts) > 10:  # straight on, along the last stretch
+                back = pts[-1] - pts[max(0, len(pts) - 1 - int(1.5 * width / step))]
+                d = back / (np.linalg.norm(back) + 1e-12)
+                q = p + step * d
+            p = q
+            pts.append(p.copy())
+            continue
+        normal = np.array([-d[1], d[0]])
+        rr = q[0] + offsets * normal[0]
+        cc = q[1] + offsets * normal[1]
+        # average three parallel profiles to beat noise
+        prof = sum(
+            _bilinear(pixels, rr + k * step * d[0], cc + k * step * d[1]) for k in (-1, 0, 1)
+        )
+        base = np.linspace(prof[0], prof[-1], len(prof))
+        wgt = np.clip(prof - base, 0, None)
+        core = np.abs(offsets) <= 0.35 * width
+        wgt = np.where(core, wgt, 0) ** 2
+        if wgt.sum() > 1e-12:
+            shift = float(np.sum(wgt * offsets) / wgt.sum())
+            q = q + 0.5 * shift * normal
+        move = q - p
+        nm = float(np.hypot(*move))
+        if nm > 1e-9:
+            d = 0.85 * d + 0.15 * move / nm
+            d /= np.linalg.norm(d)
+        p = q
+        pts.append(p.copy())
+    track = np.array(pts)
+    # distal extension beyond the skeleton's tip, straight
+    d0 = track[min(len(track) - 1, 8)] - track[0]
+    d0 = d0 / (np.linalg.norm(d0) + 1e-12) if np.linalg.norm(d0) > 0 else np.asarray(direction, float)
+    n_ext = int(distal_margin * width / step)
+    ext = np.array([track[0] - (k * step) * d0 for k in range(n_ext, 0, -1)]).reshape(-1, 2)
+    full = np.vstack([ext, track]) if len(ext) else track
+    # smooth along the arc (keeps the ends fixed in place)
+    sigma = max(1.0, 0.25 * width / step)
+    sm = np.column_stack([ndi.gaussian_filter1d(full[:, k], sigma, mode="nearest") for k in (0, 1)])
+    return sm, len(ext)
+
+
+def tips_table(cands: list[TipCandidate]) -> pd.DataFrame:
+    """Candidates as a table (for debugging and the overlay)."""
+    return pd.DataFrame(
+        [
+            {"row": c.tip[0], "col": c.tip[1], "width": c.width, "length": c.length, "score": c.score}
+            for c in cands
+        ]
+    )

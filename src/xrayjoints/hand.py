@@ -1,0 +1,115 @@
+"""Finding the hand: a working copy at reduced resolution and the digits' foreground mask.
+
+A global threshold fails on scanned films (film borders, collimation, light
+leaks and lead markers are as bright as the hand or brighter). The digits
+are instead found by their shape: a white top-hat with a disk about twice a
+finger's width removes everything wider than a finger (the film, its
+borders, the background gradient, the palm) and keeps the fingers, whose
+soft tissue then stands clearly above a flat, near-zero background. An
+opening removes what is thinner than a finger (film edges, letter strokes).
+
+The result is a mask of the digits and the narrow bones, at a working
+resolution whose long side is about 512 pixels.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+from skimage.filters import threshold_otsu
+
+__all__ = ["HandMask", "digit_mask", "to_work"]
+
+#: Long side of the working image, pixels.
+WORK_LONG_SIDE = 512
+
+
+@dataclass
+class HandMask:
+    """The digits' mask at working resolution.
+
+    Attributes
+    ----------
+    scale : float
+        Working pixels per full-resolution pixel.
+    work : ndarray of float32, shape (m, n)
+        Working copy of the image (bone bright).
+    tophat : ndarray of float32, shape (m, n)
+        White top-hat of `work`: structures narrower than a finger.
+    mask : ndarray of bool, shape (m, n)
+        Digits (soft tissue and narrow bones).
+    threshold : float
+        Top-hat level that separates soft tissue from background.
+    """
+
+    scale: float
+    work: npt.NDArray[np.float32]
+    tophat: npt.NDArray[np.float32]
+    mask: npt.NDArray[np.bool_]
+    threshold: float
+
+
+def to_work(
+    pixels: npt.NDArray[np.floating], long_side: int = WORK_LONG_SIDE
+) -> tuple[npt.NDArray[np.float32], float]:
+    """Downscale an image (area averaging) so that its long side is `long_side` pixels.
+
+    Returns
+    -------
+    work : ndarray of float32
+    scale : float
+        Working pixels per input pixel (<= 1).
+    """
+    scale = min(1.0, long_side / max(pixels.shape))
+    img = np.asarray(pixels, dtype=np.float32)
+    if scale < 1.0:
+        img = cv2.resize(img, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+    return img, scale
+
+
+def digit_mask(
+    pixels: npt.NDArray[np.floating], *, long_side: int = WORK_LONG_SIDE
+) -> HandMask:
+    """Mask of the digits, found by their width, at working resolution.
+
+    Parameters
+    ----------
+    pixels : ndarray, shape (M, N)
+        Bone-bright image in 0..1.
+    long_side : int, optional
+        Long side of the working image.
+
+    Returns
+    -------
+    HandMask
+    """
+    work, scale = to_work(pixels, long_side)
+    smooth = cv2.GaussianBlur(work, (0, 0), 1.0)
+    n = max(work.shape)
+    d = int(0.16 * n) | 1
+    disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (d, d))
+    tophat = cv2.morphologyEx(smooth, cv2.MORPH_TOPHAT, disk)
+    # background of the top-hat: near zero, its spread is the noise
+    med = float(np.median(tophat))
+    mad = float(np.median(np.abs(tophat - med))) + 1e-4
+    try:
+        otsu = float(threshold_otsu(tophat))
+    except ValueError:
+        otsu = med + 1e-3
+    threshold = max(med + 6.0 * mad, 0.2 * otsu)
+    mask = (tophat > threshold).astype(np.uint8)
+    # drop what is thinner than a finger: film edges, letter strokes, noise
+    r = max(2, int(round(0.006 * n)))
+    thin = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, thin)
+    mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3)))
+    # fill holes (the dark joint spaces inside a digit's outline): background
+    # components that do not reach the image border
+    inv = (1 - mask).astype(np.uint8)
+    _, lab = cv2.connectedComponents(inv, connectivity=4)
+    border = np.unique(np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]]))
+    mask[~np.isin(lab, border) & (inv > 0)] = 1
+    return HandMask(scale, work, tophat, mask.astype(bool), threshold)
