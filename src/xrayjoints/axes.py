@@ -344,7 +344,7 @@ def track_axis(
             break
         if i >= n_tracked:
             if i == n_tracked and len(pts) > 10:  # straight on, along the last stretch
-                back = pts[-1] - pts[max(0, len(pts) - 1 - int(1.5 * width / step))]
+                back = pts[-1] - pts[max(0, len(pts) - 1 - int(1.0 * width / step))]
                 d = back / (np.linalg.norm(back) + 1e-12)
                 q = p + step * d
             p = q

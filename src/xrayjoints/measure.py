@@ -1,18 +1,238 @@
-"""The pipeline of one image: ``measure(radiograph) -> Measurement``; and lengths from landmarks."""
+"""The pipeline of one image: ``measure(radiograph) -> Measurement``; and lengths from landmarks.
+
+Pure: a :class:`~xrayjoints.io.Radiograph` in, a :class:`Measurement` out.
+The stages are :mod:`~xrayjoints.hand` (digit mask), :mod:`~xrayjoints.axes`
+(tips, identity, side, axis tracking) and :mod:`~xrayjoints.joints`
+(profile and landmarks); lengths follow from the landmarks.
+"""
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from .anatomy import FINGERS, SEGMENTS, total_segments
+from .anatomy import FINGERS, JOINTS, SEGMENTS, total_segments
+from .axes import DigitAxis, find_tips, identify_fingers, track_axis
+from .errors import NoHandFoundError
+from .hand import digit_mask
+from .io import Radiograph
+from .joints import centre_on_bone, locate_landmarks, sample_profile
 
-__all__ = ["LENGTH_COLUMNS", "lengths_from_landmarks"]
+__all__ = [
+    "LANDMARK_COLUMNS",
+    "LENGTH_COLUMNS",
+    "Issue",
+    "Landmark",
+    "Measurement",
+    "MeasureParams",
+    "lengths_from_landmarks",
+    "measure",
+]
 
+#: Columns of ``landmarks.csv`` (SCHEMA.md).
+LANDMARK_COLUMNS = ["image", "side", "finger", "landmark", "x", "y", "confidence"]
 #: Columns of ``lengths.csv`` (SCHEMA.md).
 LENGTH_COLUMNS = ["image", "side", "finger", "segment", "length_px", "length_mm", "relative"]
+
+
+@dataclass(frozen=True)
+class MeasureParams:
+    """Options of the measurement.
+
+    Attributes
+    ----------
+    work_long_side : int
+        Long side of the working image used to find the hand, pixels.
+    band : float
+        Half width of the profile band, as a fraction of the digit's width.
+    min_confidence : float
+        Landmarks below this confidence are dropped (and reported).
+    """
+
+    work_long_side: int = 512
+    band: float = 0.1
+    min_confidence: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.work_long_side < 128:
+            raise ValueError(f"work_long_side must be at least 128, got {self.work_long_side}")
+        if not 0 < self.band < 0.5:
+            raise ValueError(f"band must be between 0 and 0.5, got {self.band}")
+        if not 0 <= self.min_confidence <= 1:
+            raise ValueError(f"min_confidence must be in 0..1, got {self.min_confidence}")
+
+
+@dataclass(frozen=True)
+class Landmark:
+    """One landmark in image coordinates (x = column, y = row)."""
+
+    finger: str
+    name: str
+    x: float
+    y: float
+    confidence: float
+
+
+@dataclass(frozen=True)
+class Issue:
+    """A problem worth a row in ``issues.csv``."""
+
+    level: str  # "error" or "warning"
+    code: str
+    message: str
+
+
+@dataclass
+class Measurement:
+    """What was found on one radiograph.
+
+    Attributes
+    ----------
+    landmarks : list of Landmark
+    side : str or None
+    spacing_mm : float or None
+    issues : list of Issue
+    axes : dict of str to DigitAxis
+        The tracked axes (for overlays).
+    inverted : bool
+        Whether the image was read as a negative and inverted.
+    """
+
+    landmarks: list[Landmark] = field(default_factory=list)
+    side: str | None = None
+    spacing_mm: float | None = None
+    issues: list[Issue] = field(default_factory=list)
+    axes: dict[str, DigitAxis] = field(default_factory=dict)
+    inverted: bool = False
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def landmarks_table(self, image: str = "") -> pd.DataFrame:
+        """``landmarks.csv`` rows."""
+        rows = [
+            {
+                "image": image,
+                "side": self.side or "",
+                "finger": lm.finger,
+                "landmark": lm.name,
+                "x": lm.x,
+                "y": lm.y,
+                "confidence": lm.confidence,
+            }
+            for lm in self.landmarks
+        ]
+        return pd.DataFrame(rows, columns=LANDMARK_COLUMNS)
+
+    def lengths_table(self, image: str = "") -> pd.DataFrame:
+        """``lengths.csv`` rows."""
+        return lengths_from_landmarks(self.landmarks_table(image), self.spacing_mm)
+
+
+def _find_fingers(pixels: np.ndarray, params: MeasureParams) -> tuple[Any, dict, str | None, float]:
+    hm = digit_mask(pixels, long_side=params.work_long_side)
+    cands = find_tips(hm)
+    fingers, side, conf = identify_fingers(cands)
+    return hm, fingers, side, conf
+
+
+def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Measurement:
+    """Measure the finger joints on one radiograph.
+
+    Parameters
+    ----------
+    radiograph : Radiograph
+        Bone-bright pixels (see :func:`xrayjoints.io.load_radiograph`).
+    params : MeasureParams, optional
+
+    Returns
+    -------
+    Measurement
+
+    Raises
+    ------
+    NoHandFoundError
+        If no digit could be found.
+    """
+    params = params or MeasureParams()
+    pixels = np.asarray(radiograph.pixels, dtype=np.float32)
+    if pixels.ndim != 2 or min(pixels.shape) < 32:
+        raise NoHandFoundError(f"the image is too small to hold a hand ({pixels.shape})")
+    result = Measurement(spacing_mm=radiograph.spacing_mm)
+    hm, fingers, side, conf = _find_fingers(pixels, params)
+    if len(fingers) < 4:
+        # a negative (inverted) radiograph: the hand is dark on a bright ground
+        hm_i, fingers_i, side_i, conf_i = _find_fingers(1.0 - pixels, params)
+        if len(fingers_i) > len(fingers) and len(fingers_i) >= 4:
+            pixels = 1.0 - pixels
+            hm, fingers, side, conf = hm_i, fingers_i, side_i, conf_i
+            result.inverted = True
+            result.issues.append(
+                Issue("warning", "inverted", "the image looks like a negative; it was inverted")
+            )
+    if len(fingers) < 2:
+        raise NoHandFoundError(
+            "no hand found: fewer than two finger-like shapes (is this a PA hand radiograph?)"
+        )
+    file_side = radiograph.side
+    result.side = file_side or side
+    if file_side and side and file_side != side and conf > 0.6:
+        result.issues.append(
+            Issue(
+                "warning",
+                "side-mismatch",
+                f"the file says {file_side} but the thumb's position says {side}; "
+                "the file's side is used",
+            )
+        )
+    if conf < 0.3:
+        result.issues.append(
+            Issue("warning", "uncertain-identity", "which finger is which is uncertain")
+        )
+    for finger in FINGERS:
+        if finger not in fingers:
+            result.issues.append(
+                Issue("warning", "finger-missing", f"the {finger} was not found")
+            )
+            continue
+        cand = fingers[finger]
+        width = cand.width / hm.scale
+        reach = (5.0 if finger == "thumb" else 7.0) * width
+        tracked = (2.8 if finger == "thumb" else 4.6) * width
+        pts, tip_index = track_axis(
+            pixels, cand.tip / hm.scale, cand.direction, width, length=reach, tracked=tracked
+        )
+        step = max(0.5, 0.01 * width)
+        profile = sample_profile(pixels, pts, band=params.band * width, step=step)
+        # the skeleton's tip in profile samples
+        arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+        tip_sample = int(round(arc[min(tip_index, len(arc) - 1)] / step))
+        found = locate_landmarks(profile, finger, width, tip_index=tip_sample)
+        result.axes[finger] = DigitAxis(finger, pts, width, tip_index, conf)
+        for code, message in found.warnings:
+            result.issues.append(Issue("warning", code, message))
+        for name in (*JOINTS[finger], "TUFT", "TIP"):
+            if name not in found.positions:
+                continue
+            c = found.confidence.get(name, 0.5) * (0.5 + 0.5 * min(conf, 1.0))
+            if c < params.min_confidence:
+                result.issues.append(
+                    Issue("warning", "low-confidence", f"the {finger}'s {name} was dropped ({c:.2f})")
+                )
+                continue
+            if name in JOINTS[finger]:
+                r, col = centre_on_bone(pixels, profile, found.positions[name], width)
+            else:
+                r, col = profile.point_at(found.positions[name])
+            result.landmarks.append(Landmark(finger, name, float(col), float(r), float(c)))
+        missing = [j for j in JOINTS[finger] if j not in found.positions]
+        if missing and not any(code == "joints-not-found" for code, _ in found.warnings):
+            result.issues.append(
+                Issue("warning", "landmark-missing", f"the {finger}'s {', '.join(missing)} not found")
+            )
+    return result
 
 
 def lengths_from_landmarks(
@@ -47,10 +267,7 @@ def lengths_from_landmarks(
         pts = {r.landmark: (float(r.x), float(r.y)) for r in g.itertuples()}
         side = g["side"].iloc[0]
         side = "" if pd.isna(side) else side
-        if isinstance(spacing_mm, dict):
-            sp = spacing_mm.get(str(image))
-        else:
-            sp = spacing_mm
+        sp = spacing_mm.get(str(image)) if isinstance(spacing_mm, dict) else spacing_mm
         seg_rows = []
         for seg in SEGMENTS[finger]:
             if seg.start in pts and seg.end in pts:

@@ -1,0 +1,146 @@
+#!/usr/bin/env python
+"""Landmark accuracy on phantoms and on the shared real radiographs.
+
+Usage::
+
+    python scripts/bench_accuracy.py                       # everything
+    python scripts/bench_accuracy.py --real ../shared/data/real --phantoms 0
+    python scripts/bench_accuracy.py --phantoms 40 --seed 7000 --no-real
+
+Phantoms (realistic and hard) are drawn with seeds that the development did
+not use (``--seed``, default 7000). Real sets: DHA in the benchmark's mm (its
+``spacing.csv``), RSNA in pixels and in % of the finger's manual MCP->TUFT
+length. The annotations' fingertip points are bone tips, so they are scored
+against ``TUFT``. CMC is not detected and not scored.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from xrayjoints.compare import landmark_errors
+from xrayjoints.errors import XrayJointsError
+from xrayjoints.io import load_radiograph, read_spacing_table
+from xrayjoints.measure import measure
+from xrayjoints.synth import make_phantom
+
+SCORED = ("MCP", "PIP", "DIP", "IP", "TUFT", "TIP")
+
+
+def _measure_table(images: dict[str, object]) -> pd.DataFrame:
+    parts = []
+    for key, rg in images.items():
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                m = measure(rg)
+        except XrayJointsError as exc:
+            print(f"  {key}: {exc}", file=sys.stderr)
+            continue
+        parts.append(m.landmarks_table(key))
+    return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(
+        columns=["image", "finger", "landmark", "x", "y"]
+    )
+
+
+def _report(name: str, err: pd.DataFrame, presence: pd.DataFrame, *, mm: bool, rel: pd.Series | None) -> pd.DataFrame:
+    rows = []
+    marks = [m for m in SCORED if m in set(presence.landmark)]
+    for lm in [*marks, "all"]:
+        p = presence[presence.in_manual & presence.landmark.isin(marks if lm == "all" else [lm])]
+        e = err[err.landmark.isin(marks if lm == "all" else [lm])]
+        row = {"set": name, "landmark": lm, "n_manual": len(p), "detected": len(e) / max(len(p), 1)}
+        col = "error_mm" if mm else "error_px"
+        v = e[col].to_numpy(float)
+        if len(v):
+            row.update(median=np.median(v), mean=v.mean(), p95=np.percentile(v, 95))
+            if mm:
+                # within-radius shares over the *manual* landmarks (a missed one counts as a miss)
+                row["within_2mm"] = float((v <= 2).sum() / max(len(p), 1))
+                row["within_4mm"] = float((v <= 4).sum() / max(len(p), 1))
+        if rel is not None and len(e):
+            pct = 100 * e["error_px"].to_numpy(float) / e.set_index(["image", "finger"]).index.map(rel).to_numpy(float)
+            row["median_pct"] = float(np.nanmedian(pct))
+            row["within_3pct"] = float((pct <= 3).sum() / max(len(p), 1))
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _finger_length(manual: pd.DataFrame) -> pd.Series:
+    """MCP->TUFT distance of each manual finger (px)."""
+    piv = manual.pivot_table(index=["image", "finger"], columns="landmark", values=["x", "y"])
+    d = np.hypot(piv["x"]["MCP"] - piv["x"]["TUFT"], piv["y"]["MCP"] - piv["y"]["TUFT"])
+    return d
+
+
+def bench_real(root: Path) -> list[pd.DataFrame]:
+    out = []
+    for name in ("dha", "rsna"):
+        base = root / name
+        if not (base / "landmarks.csv").is_file():
+            print(f"{name}: not found under {root}", file=sys.stderr)
+            continue
+        manual = pd.read_csv(base / "landmarks.csv")
+        spacing = read_spacing_table(base / "spacing.csv") if (base / "spacing.csv").is_file() else {}
+        images = {k: load_radiograph(base / "images" / k) for k in sorted(manual.image.unique())}
+        t0 = time.perf_counter()
+        det = _measure_table(images)
+        dt = time.perf_counter() - t0
+        err, presence = landmark_errors(det, manual[manual.landmark != "CMC"], spacing)
+        rel = _finger_length(manual)
+        rep = _report(name, err, presence, mm=bool(spacing), rel=rel)
+        print(f"\n== {name}: {len(images)} images, {dt / len(images):.2f} s/image ==")
+        print(rep.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+        out.append(rep)
+    return out
+
+
+def bench_phantoms(n: int, seed: int) -> list[pd.DataFrame]:
+    out = []
+    for preset in ("realistic", "hard"):
+        images, truth, spacing = {}, [], {}
+        for i in range(n):
+            ph = make_phantom(seed + i, preset=preset)
+            key = f"{preset}_{seed + i}"
+            from xrayjoints.io import Radiograph
+
+            images[key] = Radiograph(ph.pixels, ph.spacing_mm, None, {})
+            truth.append(ph.landmarks.assign(image=key))
+            spacing[key] = ph.spacing_mm
+        manual = pd.concat(truth, ignore_index=True)
+        det = _measure_table(images)
+        err, presence = landmark_errors(det, manual[manual.landmark != "CMC"], spacing)
+        rep = _report(f"phantom-{preset}", err, presence, mm=True, rel=None)
+        print(f"\n== phantoms, {preset}: {n} images (seeds {seed}..{seed + n - 1}) ==")
+        print(rep.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+        out.append(rep)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--real", default=str(Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real"))
+    ap.add_argument("--no-real", action="store_true")
+    ap.add_argument("--phantoms", type=int, default=40, help="phantoms per preset (0: none)")
+    ap.add_argument("--seed", type=int, default=7000)
+    ap.add_argument("-o", "--output", help="write all figures to this CSV")
+    args = ap.parse_args(argv)
+    reports = []
+    if not args.no_real:
+        reports += bench_real(Path(args.real))
+    if args.phantoms:
+        reports += bench_phantoms(args.phantoms, args.seed)
+    if args.output and reports:
+        pd.concat(reports, ignore_index=True).to_csv(args.output, index=False)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,363 @@
+"""Joint landmarks along a digit's axis: profile, gap minima, anatomical priors.
+
+Along the axis the intensity profile (averaged over a band across it, about
+half a bone's width) shows each joint space as a sharp dip between two
+bright bone ends, on a baseline that falls towards the tip as the soft tissue
+thins. A grey-level black top-hat of the profile (closing minus profile)
+turns every narrow dip into a peak whatever the baseline; its local maxima
+are the candidate joint spaces.
+
+The joints are chosen among the candidates jointly, by the depth of their
+dips and by how well the segment lengths they imply fit the relative lengths
+of the source paper (J1 ≈ J2 + J3, the proximal phalanx about as long as the
+middle and distal together) and the digit's width. Children's growth plates
+(a second dip 2-5 mm distal to a joint) are resolved by taking the proximal
+dip of such a pair. ``TUFT`` is the proximal-most rise from soft tissue to
+bone near the tip, ``TIP`` the rise from background to soft tissue, both
+refined to the half level; joint minima are refined by a parabola.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from itertools import combinations
+
+import numpy as np
+import numpy.typing as npt
+from scipy import ndimage as ndi
+
+from .anatomy import JOINTS
+
+__all__ = ["DigitLandmarks", "Profile", "locate_landmarks", "sample_profile"]
+
+# Relative segment lengths J̃k (mean, SD) from the source paper's Table 1; the
+# SDs are widened for the search, since five hands do not span a population.
+_REL_PRIOR: dict[str, tuple[tuple[float, float], ...]] = {
+    "thumb": ((0.531, 0.035),),
+    "index": ((0.485, 0.035), (0.273, 0.03)),
+    "middle": ((0.468, 0.035), (0.298, 0.03)),
+    "ring": ((0.459, 0.035), (0.290, 0.03)),
+    "little": ((0.457, 0.035), (0.264, 0.03)),
+}
+# Total length J over the soft-tissue width that hand.py measures (about 10 % above the
+# anatomical ratio: the mask is slightly narrower than the digit); wide SD below
+_J_OVER_WIDTH = {"thumb": 3.2, "index": 4.9, "middle": 5.4, "ring": 5.5, "little": 5.1}
+_LOG_J_SD = 0.3
+
+
+@dataclass
+class Profile:
+    """Intensity along a digit's axis.
+
+    Attributes
+    ----------
+    s : ndarray, shape (N,)
+        Arc length from the axis' distal start, pixels.
+    values : ndarray, shape (N,)
+        Mean intensity across the band.
+    points : ndarray, shape (N, 2)
+        (row, col) of each sample on the axis.
+    """
+
+    s: np.ndarray
+    values: np.ndarray
+    points: np.ndarray
+
+    def point_at(self, s: float) -> np.ndarray:
+        """(row, col) on the axis at arc length `s` (linear interpolation)."""
+        return np.array(
+            [np.interp(s, self.s, self.points[:, 0]), np.interp(s, self.s, self.points[:, 1])]
+        )
+
+
+@dataclass
+class DigitLandmarks:
+    """Where the landmarks of one digit lie along its axis.
+
+    Attributes
+    ----------
+    positions : dict of str to float
+        Arc length of each found landmark (``TIP``, ``TUFT``, ``DIP``, ...).
+    confidence : dict of str to float
+        0-1 per landmark.
+    warnings : list of (code, message)
+        Doubts about this digit.
+    """
+
+    positions: dict[str, float] = field(default_factory=dict)
+    confidence: dict[str, float] = field(default_factory=dict)
+    warnings: list[tuple[str, str]] = field(default_factory=list)
+
+
+def sample_profile(
+    pixels: npt.NDArray[np.floating],
+    axis: np.ndarray,
+    *,
+    band: float,
+    step: float,
+    lines: int = 7,
+) -> Profile:
+    """Sample the image along a polyline, averaged over a band across it.
+
+    Parameters
+    ----------
+    pixels : ndarray, shape (M, N)
+        Bone-bright image.
+    axis : ndarray, shape (K, 2)
+        (row, col) polyline.
+    band : float
+        Half width of the band, pixels.
+    step : float
+        Sample spacing along the axis, pixels.
+    lines : int, optional
+        Number of parallel lines averaged across the band.
+
+    Returns
+    -------
+    Profile
+
+    Examples
+    --------
+    >>> img = np.zeros((5, 20)); img[:, 10:] = 1.0
+    >>> p = sample_profile(img, np.array([[2.0, 0.0], [2.0, 19.0]]), band=1, step=1)
+    >>> p.values[[0, 9, 11, 19]].round(2).tolist()
+    [0.0, 0.0, 1.0, 1.0]
+    """
+    seg = np.hypot(*np.diff(axis, axis=0).T)
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    s = np.arange(0.0, arc[-1] + 1e-9, step)
+    pts = np.column_stack([np.interp(s, arc, axis[:, 0]), np.interp(s, arc, axis[:, 1])])
+    tangent = np.gradient(pts, axis=0)
+    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True) + 1e-12
+    normal = np.column_stack([-tangent[:, 1], tangent[:, 0]])
+    acc = np.zeros(len(s))
+    for off in np.linspace(-band, band, lines):
+        q = pts + off * normal
+        acc += ndi.map_coordinates(pixels, [q[:, 0], q[:, 1]], order=1, mode="nearest")
+    return Profile(s, acc / lines, pts)
+
+
+def _half_crossing(values: np.ndarray, s: np.ndarray, i0: int, i1: int, lo: float, hi: float) -> float:
+    """Arc length where `values` first crosses (lo+hi)/2 going from i0 to i1."""
+    half = 0.5 * (lo + hi)
+    rng = range(i0, i1) if i1 > i0 else range(i0, i1, -1)
+    nxt = 1 if i1 > i0 else -1
+    for i in rng:
+        a, b = values[i], values[i + nxt]
+        if (a - half) * (b - half) <= 0 and a != b:
+            f = (half - a) / (b - a)
+            return float(s[i] + f * (s[i + nxt] - s[i]))
+    return float(s[i0])
+
+
+def _parabola_min(values: np.ndarray, s: np.ndarray, i: int) -> float:
+    if 0 < i < len(values) - 1:
+        a, b, c = values[i - 1], values[i], values[i + 1]
+        den = a - 2 * b + c
+        if den > 1e-12:
+            off = 0.5 * (a - c) / den
+            if abs(off) <= 1:
+                return float(s[i] + off * (s[1] - s[0]))
+    return float(s[i])
+
+
+def locate_landmarks(
+    profile: Profile, finger: str, width: float, *, tip_index: int = 0
+) -> DigitLandmarks:
+    """Find TIP, TUFT and the joints of one digit on its profile.
+
+    Parameters
+    ----------
+    profile : Profile
+        From the distal start (in the background beyond the skin) proximally.
+    finger : str
+        Canonical finger name.
+    width : float
+        The digit's soft-tissue width, pixels.
+    tip_index : int, optional
+        Profile sample nearest the skeleton's tip (the skin is distal to it).
+
+    Returns
+    -------
+    DigitLandmarks
+    """
+    out = DigitLandmarks()
+    s, raw = profile.s, profile.values
+    n = len(s)
+    ds = float(s[1] - s[0]) if n > 1 else 1.0
+    px = lambda frac: max(1, int(round(frac * width / ds)))  # noqa: E731  (width fraction -> samples)
+    if n < px(2.0):
+        out.warnings.append(("axis-too-short", f"the {finger}'s axis is too short to measure"))
+        return out
+    v = ndi.gaussian_filter1d(raw, max(0.5, 0.008 * width / ds))
+    grad = np.gradient(ndi.gaussian_filter1d(raw, max(0.7, 0.02 * width / ds)), ds)
+    noise = float(np.median(np.abs(np.diff(raw)))) * 1.5 + 1e-6
+
+    # --- TIP: the rise from background to soft tissue, near the skeleton's tip
+    hi_tip = min(n - 2, tip_index + px(0.35))
+    i_skin = int(np.argmax(grad[: hi_tip + 1]))
+    bg = float(np.median(v[: max(1, i_skin - px(0.12))])) if i_skin > px(0.12) else float(v[0])
+    j0, j1 = min(n - 1, i_skin + px(0.04)), min(n - 1, i_skin + px(0.12))
+    soft = float(np.median(v[j0 : j1 + 1]))
+    if soft - bg < 3 * noise:
+        out.warnings.append(("low-contrast", f"the {finger}'s skin edge is barely visible"))
+    s_tip = _half_crossing(v, s, max(0, i_skin - px(0.15)), min(n - 2, i_skin + px(0.15)), bg, soft)
+    out.positions["TIP"] = s_tip
+    out.confidence["TIP"] = float(np.clip((soft - bg) / (8 * noise), 0.05, 1.0))
+
+    # --- TUFT: the rise from soft tissue to bone, 0.08-0.6 widths proximal to the skin
+    a, b = min(n - 2, i_skin + px(0.08)), min(n - 2, i_skin + px(0.6))
+    i_tuft = a + int(np.argmax(grad[a : b + 1])) if b > a else a
+    bone = float(np.percentile(v[i_tuft : min(n, i_tuft + px(0.5))], 90)) if i_tuft < n - 1 else soft
+    # the tuft tapers to a point, so the bone ends early in the rise (40 % of the way)
+    s_tuft = _half_crossing(
+        v, s, max(0, i_tuft - px(0.15)), min(n - 2, i_tuft + px(0.1)), soft, soft + 0.8 * (bone - soft)
+    )
+    out.positions["TUFT"] = s_tuft
+    contrast = max(bone - soft, 1e-6)
+    out.confidence["TUFT"] = float(np.clip(contrast / (8 * noise), 0.05, 1.0))
+
+    # --- joint-space candidates: narrow dips (black top-hat of the profile)
+    win = px(0.07)  # narrow: a joint space is 1-2 mm, a broad trough is not a joint
+    dips = ndi.grey_closing(v, size=2 * win + 1) - v
+    lo = int(np.searchsorted(s, s_tuft + 0.25 * width))
+    peaks = [
+        i
+        for i in range(max(lo, 1), n - 1)
+        if dips[i] >= dips[i - 1] and dips[i] > dips[i + 1] and dips[i] > 2.5 * noise
+    ]
+    # keep the strongest within a neighbourhood of a tenth of a width
+    peaks.sort(key=lambda i: -dips[i])
+    chosen: list[int] = []
+    for i in peaks:
+        if all(abs(i - j) > px(0.07) for j in chosen):
+            chosen.append(i)
+    cand = sorted(chosen[:25])
+    scale = max(contrast, 6 * noise)
+    strength = {i: float(dips[i] / scale) for i in cand}
+    joints = JOINTS[finger][::-1]  # distal first: DIP, PIP, MCP (thumb IP, MCP)
+    if len(cand) < len(joints):
+        out.warnings.append(
+            ("joints-not-found", f"the {finger} shows {len(cand)} joint spaces, not {len(joints)}")
+        )
+        return out
+    best, best_score = None, -math.inf
+    priors = _REL_PRIOR[finger]
+    j_over_w = _J_OVER_WIDTH[finger]
+    for combo in combinations(cand, len(joints)):  # sorted distal -> proximal
+        pos = [s[i] for i in combo]
+        seg = np.diff([s_tip, *pos])  # J_last ... J1 (distal first)
+        if np.any(seg < 0.12 * width):
+            continue
+        total = float(seg.sum())
+        rel = seg[::-1] / total  # J1, J2, (J3)
+        z2 = sum(((rel[k] - mu) / sd) ** 2 for k, (mu, sd) in enumerate(priors))
+        zj = (math.log(total / width) - math.log(j_over_w)) / _LOG_J_SD
+        fit = -0.5 * (z2 + zj * zj)
+        evidence = sum(math.log(strength[i] + 0.05) for i in combo)
+        score = 1.5 * evidence + fit
+        if score > best_score:
+            best, best_score = combo, score
+    if best is None:
+        out.warnings.append(("joints-not-found", f"no plausible joint spacing on the {finger}"))
+        return out
+    picked = list(best)
+    picked = _resolve_growth_plates(picked, cand, strength, s, width, finger)
+    names = list(joints)
+    seg = np.diff([s_tip, *[s[i] for i in picked]])
+    rel = seg[::-1] / seg.sum()
+    z = [abs((rel[k] - mu) / sd) for k, (mu, sd) in enumerate(priors)]
+    if max(z) > 2.5:
+        out.warnings.append(
+            (
+                "implausible-ratio",
+                f"the {finger}'s relative lengths ({', '.join(f'{r:.2f}' for r in rel)}) are far "
+                "from the usual; check the overlay",
+            )
+        )
+    fit_conf = math.exp(-0.5 * (max(z) / 2.0) ** 2)
+    for name, i in zip(names, picked, strict=True):
+        # refine on the raw minimum near the dip, then a parabola through it
+        w0, w1 = max(0, i - px(0.04)), min(n - 1, i + px(0.04))
+        k = w0 + int(np.argmin(v[w0 : w1 + 1]))
+        out.positions[name] = _parabola_min(v, s, k)
+        ev = 1 - math.exp(-strength[i] / 0.15)
+        out.confidence[name] = float(np.clip(ev * (0.5 + 0.5 * fit_conf), 0.01, 1.0))
+    return out
+
+
+def _resolve_growth_plates(
+    picked: list[int],
+    cand: list[int],
+    strength: dict[int, float],
+    s: np.ndarray,
+    width: float,
+    finger: str,
+) -> list[int]:
+    """Move a joint chosen on a growth plate to the joint next to it.
+
+    A physis lies 2-5 mm (0.1-0.3 of a digit's width) *distal* to each PIP,
+    DIP and thumb IP and MCP on the phalanx base, so at those joints the
+    joint is the proximal dip of a pair. Around the MCP of fingers 2-5 there
+    may be three dips (physis of the metacarpal head, joint, physis of the
+    proximal phalanx): the joint is the middle one.
+    """
+    out = list(picked)
+    near_lo, near_hi = 0.08 * width, 0.4 * width
+    names = JOINTS[finger][::-1]
+    for k, i in enumerate(out):
+        prox = [c for c in cand if near_lo <= s[c] - s[i] <= near_hi and strength[c] >= 0.6 * strength[i]]
+        dist = [c for c in cand if near_lo <= s[i] - s[c] <= near_hi and strength[c] >= 0.4 * strength[i]]
+        nxt = out[k + 1] if k + 1 < len(out) else None
+        if not prox:
+            continue
+        c = prox[0]
+        if nxt is not None and s[c] >= s[nxt] - 0.12 * width:
+            continue
+        if names[k] == "MCP" and finger != "thumb":
+            if not dist:  # chosen the P1 physis; the joint is proximal to it
+                out[k] = c
+        elif not dist and strength[c] >= 0.8 * strength[i]:
+            out[k] = c  # chosen the physis on the phalanx base; the joint is proximal
+    return out
+
+
+def centre_on_bone(
+    pixels: npt.NDArray[np.floating], profile: Profile, s_at: float, width: float
+) -> np.ndarray:
+    """Move a point of the axis across it to the middle of the bone.
+
+    The axis follows the bones only approximately; at a joint the landmark
+    belongs midway between the bone's two cortical edges. Profiles across
+    the axis just distal and proximal to `s_at` give each edge as the
+    strongest rise and fall; their mean midpoint is the bone's centre.
+
+    Returns
+    -------
+    ndarray, shape (2,)
+        (row, col); the axis point itself when the edges are not clear.
+    """
+    p = profile.point_at(s_at)
+    i = int(np.clip(np.searchsorted(profile.s, s_at), 1, len(profile.s) - 1))
+    t = profile.points[min(i + 1, len(profile.s) - 1)] - profile.points[max(i - 1, 0)]
+    t = t / (np.linalg.norm(t) + 1e-12)
+    normal = np.array([-t[1], t[0]])
+    offs = np.linspace(-0.45 * width, 0.45 * width, 61)
+    centres = []
+    for ds in (-0.08 * width, 0.08 * width):
+        q = p + ds * t
+        rows, cols = q[0] + offs * normal[0], q[1] + offs * normal[1]
+        prof = ndi.map_coordinates(pixels, [rows, cols], order=1, mode="nearest")
+        g = np.gradient(ndi.gaussian_filter1d(prof, 1.0))
+        left = offs < -0.04 * width
+        right = offs > 0.04 * width
+        il = int(np.argmax(np.where(left, g, -np.inf)))
+        ir = int(np.argmin(np.where(right, g, np.inf)))
+        span = offs[ir] - offs[il]
+        if 0.2 * width <= span <= 0.85 * width and g[il] > 0 and g[ir] < 0:
+            centres.append(0.5 * (offs[il] + offs[ir]))
+    if not centres:
+        return p
+    off = float(np.clip(np.mean(centres), -0.25 * width, 0.25 * width))
+    return p + off * normal
