@@ -162,6 +162,120 @@ def _run_synth(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+# --------------------------------------------------------------------------- measure
+def _add_measure(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "measure",
+        help="measure a folder of hand radiographs",
+        description="Find the joints on every radiograph under INPUT (files and folders, searched "
+        "recursively) and write landmarks.csv, lengths.csv, issues.csv, run.json and overlays/.",
+    )
+    p.add_argument("inputs", nargs="+", metavar="INPUT", help="image files or folders")
+    p.add_argument("-o", "--output", required=True, metavar="OUTDIR", help="output folder")
+    p.add_argument("--workers", type=_positive_int, help="processes (default: every core)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--spacing", type=_positive_float, metavar="MM", help="pixel size for every image")
+    g.add_argument("--spacing-file", metavar="CSV", help="spacing.csv: image, spacing_mm")
+    p.add_argument("--no-overlays", action="store_true", help="do not draw overlays/")
+    p.add_argument("--resume", action="store_true", help="skip images already measured in OUTDIR")
+    p.add_argument(
+        "--timeout", type=_positive_float, default=120.0, help="seconds per image (default 120)"
+    )
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_run_measure)
+
+
+def _run_measure(args: argparse.Namespace) -> int:
+    from .batch import find_images, run_batch
+    from .io import read_spacing_table
+
+    spacing: dict[str, float] | float | None = args.spacing
+    if args.spacing_file:
+        spacing = read_spacing_table(args.spacing_file)
+    items, problems = find_images(args.inputs)
+    if not items and not problems:
+        raise InputError(f"no image files under {', '.join(args.inputs)}")
+    summary = run_batch(
+        items,
+        args.output,
+        workers=args.workers,
+        spacing=spacing,
+        overlays=not args.no_overlays,
+        resume=args.resume,
+        timeout=args.timeout,
+        progress=not args.quiet,
+        extra_issues=problems,
+        run_info={"command": ["xrayjoints", *sys.argv[1:]]},
+    )
+    print(
+        f"measured {summary.n_measured} of {summary.n_images} images "
+        f"({summary.n_failed} failed, {summary.n_skipped} already done) in "
+        f"{summary.seconds:.1f} s -> {summary.outdir}",
+        file=sys.stderr,
+    )
+    return EXIT_OK if summary.ok else EXIT_FAILED
+
+
+# --------------------------------------------------------------------------- demo
+def _add_demo(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "demo",
+        help="phantoms -> measure -> score -> statistics, in one go",
+        description="Make a small set of realistic phantom radiographs, measure them, score the "
+        "detections against the phantoms' truth and compute the relative-length statistics.",
+    )
+    p.add_argument("outdir", nargs="?", default="xrayjoints-demo", help="output folder")
+    p.add_argument("-n", type=_positive_int, default=6, help="phantoms (default 6)")
+    p.add_argument("--seed", type=int, default=2024)
+    p.add_argument("--workers", type=_positive_int)
+    p.set_defaults(func=_run_demo)
+
+
+def _run_demo(args: argparse.Namespace) -> int:
+    from . import compare, stats
+    from .batch import find_images, run_batch
+    from .io import read_spacing_table
+    from .synth import write_phantoms
+
+    out = Path(args.outdir)
+    data = out / "phantoms"
+    print(f"1/4 drawing {args.n} realistic phantoms into {data}", file=sys.stderr)
+    write_phantoms(data, args.n, seed=args.seed, preset="realistic", fmt="mixed")
+    print("2/4 measuring them", file=sys.stderr)
+    items, _ = find_images([data / "images"])
+    items = [type(i)(i.path, "images/" + i.key) for i in items]
+    spacing = read_spacing_table(data / "spacing.csv")
+    summary = run_batch(items, out / "measured", workers=args.workers, spacing=spacing)
+    print("3/4 scoring against the truth", file=sys.stderr)
+    detected = pd.read_csv(out / "measured" / "landmarks.csv")
+    truth = pd.read_csv(data / "landmarks.csv")
+    truth = truth[truth.landmark != "CMC"]
+    errors, presence = compare.landmark_errors(detected, truth, spacing)
+    table = compare.landmark_summary(errors, presence)
+    write_csv_atomic(errors, out / "scores" / "landmark_errors.csv")
+    write_csv_atomic(table, out / "scores" / "landmark_summary.csv")
+    print("4/4 relative-length statistics", file=sys.stderr)
+    long = stats.read_lengths(out / "measured" / "lengths.csv")
+    rel = stats.relative_lengths(long, skip_incomplete=True)
+    st = stats.summarize(rel)
+    write_csv_atomic(st, out / "stats.csv")
+    pooled = table[(table.finger == "all") & (table.landmark == "all")].iloc[0]
+    print(f"\nxrayjoints demo: {summary.n_measured}/{summary.n_images} phantoms measured")
+    print(
+        f"landmarks: {int(pooled.n)} matched, {int(pooled.missing)} missed; error median "
+        f"{pooled.median_mm:.2f} mm, mean {pooled.mean_mm:.2f} mm, within 2 mm "
+        f"{100 * pooled.sdr_2mm:.0f} %, within 4 mm {100 * pooled.sdr_4mm:.0f} %"
+    )
+    per = table[(table.finger == "all") & (table.landmark != "all")]
+    print("  by landmark: " + ", ".join(f"{r.landmark} {r.median_mm:.2f} mm" for r in per.itertuples()))
+    if not st.empty:
+        print("\nrelative lengths (mean [min, max]) of the measured phantoms:")
+        for r in st[st.segment.isin(["J1", "J2", "J3"])].itertuples():
+            print(f"  {r.finger:<7}{r.segment}: {r.mean:.3f} [{r.min:.3f}, {r.max:.3f}]  n={r.n}")
+    print(f"\nall outputs in {out}/ (overlays in {out}/measured/overlays/)")
+    return EXIT_OK
+
+
 # --------------------------------------------------------------------------- helpers
 def write_csv_atomic(table: pd.DataFrame, path: Path) -> None:
     """Write a CSV through a temporary file and a rename, so it is never half written."""
@@ -170,7 +284,13 @@ def write_csv_atomic(table: pd.DataFrame, path: Path) -> None:
     atomic_write_csv(table, path)
 
 
-_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_add_stats, _add_place, _add_synth]
+_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
+    _add_measure,
+    _add_demo,
+    _add_stats,
+    _add_place,
+    _add_synth,
+]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -194,11 +194,20 @@ def locate_landmarks(
     grad = np.gradient(ndi.gaussian_filter1d(raw, max(0.7, 0.02 * width / ds)), ds)
     noise = float(np.median(np.abs(np.diff(raw)))) * 1.5 + 1e-6
 
-    # --- TIP: the rise from background to soft tissue, near the skeleton's tip
+    # --- TIP: the first sustained rise from the background (beyond the skin) to soft tissue
     hi_tip = min(n - 2, tip_index + px(0.35))
-    i_skin = int(np.argmax(grad[: hi_tip + 1]))
-    bg = float(np.median(v[: max(1, i_skin - px(0.12))])) if i_skin > px(0.12) else float(v[0])
-    j0, j1 = min(n - 1, i_skin + px(0.04)), min(n - 1, i_skin + px(0.12))
+    bg = float(np.median(v[: max(2, px(0.15))]))
+    level = bg + max(6 * noise, 0.05 * (float(v[: hi_tip + 1].max()) - bg))
+    above = v[: hi_tip + 1] > level
+    run = px(0.04)
+    i_skin = next(
+        (i for i in range(len(above) - run) if above[i : i + run].all()),
+        int(np.argmax(grad[: hi_tip + 1])),
+    )
+    # the steepest point of that rise, then the soft-tissue plateau just inside
+    a0, a1 = max(0, i_skin - px(0.05)), min(n - 2, i_skin + px(0.1))
+    i_skin = a0 + int(np.argmax(grad[a0 : a1 + 1]))
+    j0, j1 = min(n - 1, i_skin + px(0.05)), min(n - 1, i_skin + px(0.1))
     soft = float(np.median(v[j0 : j1 + 1]))
     if soft - bg < 3 * noise:
         out.warnings.append(("low-contrast", f"the {finger}'s skin edge is barely visible"))
