@@ -27,6 +27,7 @@ from scipy import ndimage as ndi
 
 from .anatomy import FINGERS
 from .hand import HandMask
+from .joints import BONE_SEARCH, bone_centre
 
 __all__ = ["DigitAxis", "TipCandidate", "find_tips", "identify_fingers", "track_axis"]
 
@@ -118,6 +119,8 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
             table = summarize(sk, separator="_")
     h, w = mask.shape
     degrees = sk.degrees
+    work = cv2.GaussianBlur(hm.work, (0, 0), 2.0)
+    ground = float(np.percentile(work, 5))
     cands: list[TipCandidate] = []
     centre = np.array(ndi.center_of_mass(mask))
     for i, row in enumerate(table.itertuples()):
@@ -150,10 +153,23 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
             direction = span / norm
             outward = tip - centre
             pointing = float(np.dot(-direction, outward) / (np.hypot(*outward) + 1e-9))
-            score = min(length / width, 2.5) + 2.0 * pointing
+            # a fingertip ends in the dark background; a digit's mask that merely stops
+            # (where the palm begins) ends in something as bright as the digit itself
+            inside = _sample(work, tip + 0.5 * width * direction)
+            beyond = _sample(work, tip - 0.9 * width * direction)
+            tipness = (inside - beyond) / max(inside - ground, 1e-3)
+            if tipness < 0.15:
+                continue
+            score = min(length / width, 2.5) + 2.0 * pointing + 2.0 * min(tipness, 1.0)
             cands.append(TipCandidate(tip, direction, width, length, p, score))
     cands.sort(key=lambda c: -c.score)
     return cands
+
+
+def _sample(img: np.ndarray, rc: np.ndarray) -> float:
+    r = float(np.clip(rc[0], 0, img.shape[0] - 1))
+    c = float(np.clip(rc[1], 0, img.shape[1] - 1))
+    return float(ndi.map_coordinates(img, [[r], [c]], order=1)[0])
 
 
 def _angle_between(a: np.ndarray, b: np.ndarray) -> float:
@@ -331,8 +347,8 @@ def track_axis(
     """
     h, w = pixels.shape
     step = max(1.0, 0.05 * width)
-    half = 0.45 * width
-    offsets = np.linspace(-half, half, 31)
+    half = BONE_SEARCH * width
+    offsets = np.linspace(-half, half, 41)
     d = np.asarray(direction, float) / (np.linalg.norm(direction) + 1e-12)
     p = np.asarray(tip, float).copy()
     pts = [p.copy()]
@@ -357,13 +373,12 @@ def track_axis(
         prof = sum(
             _bilinear(pixels, rr + k * step * d[0], cc + k * step * d[1]) for k in (-1, 0, 1)
         )
-        base = np.linspace(prof[0], prof[-1], len(prof))
-        wgt = np.clip(prof - base, 0, None)
-        core = np.abs(offsets) <= 0.35 * width
-        wgt = np.where(core, wgt, 0) ** 2
-        if wgt.sum() > 1e-12:
-            shift = float(np.sum(wgt * offsets) / wgt.sum())
-            q = q + 0.5 * shift * normal
+        shift = bone_centre(prof, offsets, width)
+        if shift is None:  # no clear bone edges (the pulp, a joint): centre of brightness
+            base = np.linspace(prof[0], prof[-1], len(prof))
+            wgt = np.where(np.abs(offsets) <= 0.35 * width, np.clip(prof - base, 0, None), 0) ** 2
+            shift = float(np.sum(wgt * offsets) / wgt.sum()) if wgt.sum() > 1e-12 else 0.0
+        q = q + 0.5 * shift * normal
         move = q - p
         nm = float(np.hypot(*move))
         if nm > 1e-9:

@@ -296,6 +296,10 @@ def locate_landmarks(
     return out
 
 
+#: A dip counts as the partner of a chosen joint when at least this strong relative to it.
+PAIR_RATIO = 0.4
+
+
 def _resolve_growth_plates(
     picked: list[int],
     cand: list[int],
@@ -314,22 +318,47 @@ def _resolve_growth_plates(
     """
     out = list(picked)
     near_lo, near_hi = 0.08 * width, 0.4 * width
-    names = JOINTS[finger][::-1]
     for k, i in enumerate(out):
-        prox = [c for c in cand if near_lo <= s[c] - s[i] <= near_hi and strength[c] >= 0.6 * strength[i]]
-        dist = [c for c in cand if near_lo <= s[i] - s[c] <= near_hi and strength[c] >= 0.4 * strength[i]]
+        partner = [c for c in cand if strength[c] >= PAIR_RATIO * strength[i]]
+        prox = [c for c in partner if near_lo <= s[c] - s[i] <= near_hi]
+        dist = [c for c in partner if near_lo <= s[i] - s[c] <= near_hi]
         nxt = out[k + 1] if k + 1 < len(out) else None
-        if not prox:
-            continue
-        c = prox[0]
-        if nxt is not None and s[c] >= s[nxt] - 0.12 * width:
-            continue
-        if names[k] == "MCP" and finger != "thumb":
-            if not dist:  # chosen the P1 physis; the joint is proximal to it
-                out[k] = c
-        elif not dist and strength[c] >= 0.8 * strength[i]:
-            out[k] = c  # chosen the physis on the phalanx base; the joint is proximal
+        prox = [c for c in prox if nxt is None or s[c] < s[nxt] - 0.12 * width]
+        if prox and not dist:
+            # the chosen dip is the distal one of a pair: a physis on the phalanx base;
+            # the joint is the strongest dip just proximal to it
+            out[k] = max(prox, key=lambda c: strength[c])
     return out
+
+
+#: Half width, in digit widths, of the profile across the axis searched for the bone's edges.
+BONE_SEARCH = 0.4
+
+
+def bone_centre(prof: np.ndarray, offs: np.ndarray, width: float) -> float | None:
+    """Offset of the bone's middle on a profile across a digit, or None.
+
+    The bone's two cortical edges are the strongest rise left of the axis and
+    the strongest fall right of it; the middle lies halfway between them.
+
+    Examples
+    --------
+    >>> offs = np.linspace(-8, 8, 17)
+    >>> prof = np.where(np.abs(offs - 2) <= 3, 1.0, 0.2)  # a bone centred at +2
+    >>> bone_centre(prof, offs, 20.0)
+    2.0
+    """
+    g = np.gradient(ndi.gaussian_filter1d(np.asarray(prof, float), 1.0))
+    left = offs < -0.04 * width
+    right = offs > 0.04 * width
+    if not left.any() or not right.any():
+        return None
+    il = int(np.argmax(np.where(left, g, -np.inf)))
+    ir = int(np.argmin(np.where(right, g, np.inf)))
+    span = offs[ir] - offs[il]
+    if 0.2 * width <= span <= 0.85 * width and g[il] > 0 and g[ir] < 0:
+        return float(0.5 * (offs[il] + offs[ir]))
+    return None
 
 
 def centre_on_bone(
@@ -352,20 +381,15 @@ def centre_on_bone(
     t = profile.points[min(i + 1, len(profile.s) - 1)] - profile.points[max(i - 1, 0)]
     t = t / (np.linalg.norm(t) + 1e-12)
     normal = np.array([-t[1], t[0]])
-    offs = np.linspace(-0.45 * width, 0.45 * width, 61)
+    offs = np.linspace(-BONE_SEARCH * width, BONE_SEARCH * width, 61)
     centres = []
     for ds in (-0.08 * width, 0.08 * width):
         q = p + ds * t
         rows, cols = q[0] + offs * normal[0], q[1] + offs * normal[1]
         prof = ndi.map_coordinates(pixels, [rows, cols], order=1, mode="nearest")
-        g = np.gradient(ndi.gaussian_filter1d(prof, 1.0))
-        left = offs < -0.04 * width
-        right = offs > 0.04 * width
-        il = int(np.argmax(np.where(left, g, -np.inf)))
-        ir = int(np.argmin(np.where(right, g, np.inf)))
-        span = offs[ir] - offs[il]
-        if 0.2 * width <= span <= 0.85 * width and g[il] > 0 and g[ir] < 0:
-            centres.append(0.5 * (offs[il] + offs[ir]))
+        c = bone_centre(prof, offs, width)
+        if c is not None:
+            centres.append(c)
     if not centres:
         return p
     off = float(np.clip(np.mean(centres), -0.25 * width, 0.25 * width))

@@ -191,6 +191,9 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
         result.issues.append(
             Issue("warning", "uncertain-identity", "which finger is which is uncertain")
         )
+    # a digit's mask can be partly lost (touching neighbours, faint soft tissue): keep each
+    # width within a plausible ratio of the hand's others
+    ref_width = float(np.median([c.width for c in fingers.values()])) / hm.scale
     for finger in FINGERS:
         if finger not in fingers:
             result.issues.append(
@@ -198,7 +201,7 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
             )
             continue
         cand = fingers[finger]
-        width = cand.width / hm.scale
+        width = float(np.clip(cand.width / hm.scale, 0.75 * ref_width, 1.4 * ref_width))
         reach = (5.0 if finger == "thumb" else 7.0) * width
         tracked = (2.8 if finger == "thumb" else 4.6) * width
         pts, tip_index = track_axis(
