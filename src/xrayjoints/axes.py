@@ -197,7 +197,7 @@ def identify_fingers(
     """
     if not cands:
         return {}, None, 0.0
-    good = _best_set(cands[:12])
+    good = _best_set(cands[:10])
     if len(good) < 2:
         return {}, None, 0.0
     ref_w = float(np.median([c.width for c in good]))
@@ -346,7 +346,8 @@ def track_axis(
         Index of `tip` in `points`.
     """
     h, w = pixels.shape
-    step = max(1.0, 0.05 * width)
+    step = max(1.0, 0.06 * width)
+    along = np.array([-step, 0.0, step])
     half = BONE_SEARCH * width
     offsets = np.linspace(-half, half, 41)
     d = np.asarray(direction, float) / (np.linalg.norm(direction) + 1e-12)
@@ -367,12 +368,10 @@ def track_axis(
             pts.append(p.copy())
             continue
         normal = np.array([-d[1], d[0]])
-        rr = q[0] + offsets * normal[0]
-        cc = q[1] + offsets * normal[1]
-        # average three parallel profiles to beat noise
-        prof = sum(
-            _bilinear(pixels, rr + k * step * d[0], cc + k * step * d[1]) for k in (-1, 0, 1)
-        )
+        # three parallel profiles across the axis, averaged, in one interpolation call
+        rr = q[0] + offsets[None, :] * normal[0] + along[:, None] * d[0]
+        cc = q[1] + offsets[None, :] * normal[1] + along[:, None] * d[1]
+        prof = _bilinear(pixels, rr.ravel(), cc.ravel()).reshape(3, -1).mean(axis=0)
         shift = bone_centre(prof, offsets, width)
         if shift is None:  # no clear bone edges (the pulp, a joint): centre of brightness
             base = np.linspace(prof[0], prof[-1], len(prof))

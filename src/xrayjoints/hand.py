@@ -89,9 +89,14 @@ def digit_mask(
     work, scale = to_work(pixels, long_side)
     smooth = cv2.GaussianBlur(work, (0, 0), 1.0)
     n = max(work.shape)
-    d = int(0.16 * n) | 1
+    # the opening (what is wider than a finger) is smooth: compute it at a quarter of the
+    # working resolution, where the disk is small, and bring it back up
+    quarter = cv2.resize(smooth, None, fx=0.25, fy=0.25, interpolation=cv2.INTER_AREA)
+    d = int(0.16 * max(quarter.shape)) | 1
     disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (d, d))
-    tophat = cv2.morphologyEx(smooth, cv2.MORPH_TOPHAT, disk)
+    opened = cv2.morphologyEx(quarter, cv2.MORPH_OPEN, disk)
+    opened = cv2.resize(opened, (work.shape[1], work.shape[0]), interpolation=cv2.INTER_LINEAR)
+    tophat = np.clip(smooth - opened, 0, None)
     # background of the top-hat: near zero, its spread is the noise
     med = float(np.median(tophat))
     mad = float(np.median(np.abs(tophat - med))) + 1e-4

@@ -331,6 +331,8 @@ def _resolve_growth_plates(
     return out
 
 
+_SMOOTH3 = np.array([0.25, 0.5, 0.25])
+
 #: Half width, in digit widths, of the profile across the axis searched for the bone's edges.
 BONE_SEARCH = 0.4
 
@@ -343,12 +345,12 @@ def bone_centre(prof: np.ndarray, offs: np.ndarray, width: float) -> float | Non
 
     Examples
     --------
-    >>> offs = np.linspace(-8, 8, 17)
+    >>> offs = np.linspace(-8, 8, 33)
     >>> prof = np.where(np.abs(offs - 2) <= 3, 1.0, 0.2)  # a bone centred at +2
-    >>> bone_centre(prof, offs, 20.0)
+    >>> round(bone_centre(prof, offs, 20.0), 2)
     2.0
     """
-    g = np.gradient(ndi.gaussian_filter1d(np.asarray(prof, float), 1.0))
+    g = np.gradient(np.convolve(np.pad(np.asarray(prof, float), 1, mode="edge"), _SMOOTH3, "valid"))
     left = offs < -0.04 * width
     right = offs > 0.04 * width
     if not left.any() or not right.any():
@@ -357,8 +359,18 @@ def bone_centre(prof: np.ndarray, offs: np.ndarray, width: float) -> float | Non
     ir = int(np.argmin(np.where(right, g, np.inf)))
     span = offs[ir] - offs[il]
     if 0.2 * width <= span <= 0.85 * width and g[il] > 0 and g[ir] < 0:
-        return float(0.5 * (offs[il] + offs[ir]))
+        return 0.5 * (_peak(g, offs, il) + _peak(-g, offs, ir))
     return None
+
+
+def _peak(g: np.ndarray, offs: np.ndarray, i: int) -> float:
+    """Sub-sample position of the maximum of `g` at index `i` (parabola)."""
+    if 0 < i < len(g) - 1:
+        a, b, c = g[i - 1], g[i], g[i + 1]
+        den = a - 2 * b + c
+        if den < 0:
+            return float(offs[i] + 0.5 * (a - c) / den * (offs[1] - offs[0]))
+    return float(offs[i])
 
 
 def centre_on_bone(

@@ -162,10 +162,11 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
         raise NoHandFoundError(f"the image is too small to hold a hand ({pixels.shape})")
     result = Measurement(spacing_mm=radiograph.spacing_mm)
     hm, fingers, side, conf = _find_fingers(pixels, params)
-    if len(fingers) < 4:
-        # a negative (inverted) radiograph: the hand is dark on a bright ground
+    quality = sum(c.score for c in fingers.values())
+    if len(fingers) < 5 or quality < 5 * 5.0:
+        # perhaps a negative (inverted) radiograph: the hand dark on a bright ground
         hm_i, fingers_i, side_i, conf_i = _find_fingers(1.0 - pixels, params)
-        if len(fingers_i) > len(fingers) and len(fingers_i) >= 4:
+        if sum(c.score for c in fingers_i.values()) > 1.3 * quality and len(fingers_i) >= 3:
             pixels = 1.0 - pixels
             hm, fingers, side, conf = hm_i, fingers_i, side_i, conf_i
             result.inverted = True

@@ -1,0 +1,210 @@
+"""The measurement stages on synthetic arrays and phantoms, and the whole pipeline."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from xrayjoints.axes import find_tips, identify_fingers
+from xrayjoints.compare import landmark_errors
+from xrayjoints.errors import NoHandFoundError
+from xrayjoints.hand import digit_mask, to_work
+from xrayjoints.io import Radiograph
+from xrayjoints.joints import Profile, bone_centre, locate_landmarks, sample_profile
+from xrayjoints.measure import MeasureParams, lengths_from_landmarks, measure
+from xrayjoints.synth import make_phantom
+
+# phantoms at a coarse spacing keep the suite fast
+SPACING = 0.2
+
+
+@pytest.fixture(scope="module")
+def phantom():
+    return make_phantom(101, preset="realistic", side="left", spacing_mm=SPACING)
+
+
+@pytest.fixture(scope="module")
+def measured(phantom):
+    return measure(Radiograph(phantom.pixels, phantom.spacing_mm, None, {}))
+
+
+def _errors_mm(m, ph):
+    det = m.landmarks_table("a")
+    truth = ph.landmarks.assign(image="a")
+    err, presence = landmark_errors(det, truth[truth.landmark != "CMC"], {"a": ph.spacing_mm})
+    return err, presence
+
+
+class TestHand:
+    def test_to_work_scales_long_side(self):
+        img, scale = to_work(np.zeros((1000, 400), np.float32), 500)
+        assert img.shape == (500, 200)
+        assert scale == pytest.approx(0.5)
+
+    def test_mask_covers_fingertips_not_background(self, phantom):
+        hm = digit_mask(phantom.pixels)
+        tips = phantom.landmarks[phantom.landmarks.landmark == "TUFT"]
+        for r in tips.itertuples():
+            assert hm.mask[round(r.y * hm.scale), round(r.x * hm.scale)]
+        assert hm.mask.mean() < 0.5
+
+    def test_blank_image_has_no_tips(self):
+        rng = np.random.default_rng(3)
+        hm = digit_mask(rng.normal(0.3, 0.01, (400, 300)).astype(np.float32))
+        fingers, _, _ = identify_fingers(find_tips(hm))
+        assert len(fingers) < 2
+
+
+class TestAxes:
+    @pytest.mark.parametrize("side", ["left", "right"])
+    def test_five_fingers_named_and_side(self, side):
+        ph = make_phantom(7, preset="easy", side=side, spacing_mm=SPACING)
+        hm = digit_mask(ph.pixels)
+        fingers, found_side, conf = identify_fingers(find_tips(hm))
+        assert set(fingers) == {"thumb", "index", "middle", "ring", "little"}
+        assert found_side == side
+        truth = ph.landmarks.set_index(["finger", "landmark"])
+        for name, cand in fingers.items():
+            tip = truth.loc[(name, "TIP")]
+            dist = np.hypot(cand.tip[0] / hm.scale - tip.y, cand.tip[1] / hm.scale - tip.x)
+            assert dist < 25 / SPACING * 0.2 + 40  # within about a finger width of the skin tip
+
+
+class TestJoints:
+    def _profile(self, dips, *, n=900, width=100.0, pairs=()):
+        """A digit profile: background, a soft-tissue step, bone, dips at `dips`."""
+        s = np.arange(n, dtype=float)
+        v = np.full(n, 0.1)
+        v[60:] = 0.35  # skin at 60
+        v[85:] = 0.6  # tuft at 85
+        v += np.where(s > 85, 0.0003 * (s - 85), 0)  # baseline rising into the palm
+        for d in [*dips, *pairs]:
+            v -= 0.25 * np.exp(-0.5 * ((s - d) / 2.0) ** 2)
+        pts = np.column_stack([s, np.zeros(n)])
+        return Profile(s, v, pts), width
+
+    def test_finds_tip_tuft_and_joints(self):
+        # TIP 60; DIP 60+24, PIP +27, MCP +47 (relative 0.48, 0.27, 0.25)
+        prof, w = self._profile([180, 450, 730])
+        found = locate_landmarks(prof, "middle", 100.0, tip_index=70)
+        assert found.positions["TIP"] == pytest.approx(60, abs=2)
+        assert found.positions["TUFT"] == pytest.approx(85, abs=3)
+        for name, at in zip(["DIP", "PIP", "MCP"], [180, 450, 730], strict=True):
+            assert found.positions[name] == pytest.approx(at, abs=1.5)
+
+    def test_growth_plate_pair_takes_the_proximal_dip(self):
+        # a physis 20 px (0.2 widths) distal to the PIP
+        prof, w = self._profile([180, 450, 730], pairs=[430])
+        found = locate_landmarks(prof, "middle", 100.0, tip_index=70)
+        assert found.positions["PIP"] == pytest.approx(450, abs=1.5)
+
+    def test_too_few_dips(self):
+        prof, w = self._profile([180])
+        found = locate_landmarks(prof, "ring", 100.0, tip_index=70)
+        assert "DIP" not in found.positions
+        assert any(code == "joints-not-found" for code, _ in found.warnings)
+
+    def test_sample_profile_band_average(self):
+        img = np.zeros((21, 50))
+        img[10, :] = 1.0  # a thin line: averaged over 5 lines across it
+        p = sample_profile(img, np.array([[10.0, 0.0], [10.0, 49.0]]), band=2, step=1, lines=5)
+        np.testing.assert_allclose(p.values, 0.2)
+
+    def test_bone_centre_none_without_edges(self):
+        offs = np.linspace(-10, 10, 41)
+        assert bone_centre(np.ones(41), offs, 20.0) is None
+
+
+class TestMeasure:
+    def test_accuracy_on_a_phantom(self, measured, phantom):
+        err, presence = _errors_mm(measured, phantom)
+        assert presence.in_detected[presence.in_manual].mean() >= 0.95
+        assert err.error_mm.median() < 1.0
+        assert (err.error_mm <= 2.0).mean() >= 0.85
+        assert measured.side == "left"
+
+    def test_lengths_table(self, measured):
+        lengths = measured.lengths_table("a")
+        assert list(lengths.columns) == ["image", "side", "finger", "segment", "length_px", "length_mm", "relative"]
+        np.testing.assert_allclose(lengths.length_mm, lengths.length_px * SPACING)
+        rel = lengths.dropna(subset=["relative"])
+        main = rel[rel.segment.isin(["J1", "J2", "J3"])]
+        np.testing.assert_allclose(main.groupby("finger").relative.sum(), 1.0)
+
+    def test_mirrored_image_gives_mirrored_landmarks(self, measured, phantom):
+        flipped = np.ascontiguousarray(phantom.pixels[:, ::-1])
+        m2 = measure(Radiograph(flipped, SPACING, None, {}))
+        assert m2.side == "right"
+        a = measured.landmarks_table("a").set_index(["finger", "landmark"])
+        b = m2.landmarks_table("a").set_index(["finger", "landmark"])
+        common = a.index.intersection(b.index)
+        assert len(common) >= 0.9 * len(a)
+        w = phantom.pixels.shape[1]
+        dx = (w - 1 - b.loc[common, "x"]) - a.loc[common, "x"]
+        dy = b.loc[common, "y"] - a.loc[common, "y"]
+        assert np.median(np.hypot(dx, dy)) * SPACING < 0.5
+
+    def test_rotation_by_90_keeps_lengths(self, measured, phantom):
+        rot = np.ascontiguousarray(np.rot90(phantom.pixels))
+        m2 = measure(Radiograph(rot, SPACING, None, {}))
+        a = measured.lengths_table("a").set_index(["finger", "segment"]).length_mm
+        b = m2.lengths_table("a").set_index(["finger", "segment"]).length_mm
+        common = a.index.intersection(b.index)
+        assert len(common) >= 0.9 * len(a)
+        assert np.median(np.abs(a[common] - b[common])) < 0.5
+
+    def test_file_side_wins_and_mismatch_warns(self, phantom):
+        m = measure(Radiograph(phantom.pixels, SPACING, "right", {}))
+        assert m.side == "right"
+        assert any(i.code == "side-mismatch" for i in m.issues)
+
+    def test_no_hand(self):
+        rng = np.random.default_rng(0)
+        with pytest.raises(NoHandFoundError, match="no hand"):
+            measure(Radiograph(rng.random((300, 300)).astype(np.float32), None, None, {}))
+
+    def test_negative_is_inverted(self, phantom):
+        m = measure(Radiograph(1 - phantom.pixels, SPACING, None, {}))
+        assert m.inverted
+        assert any(i.code == "inverted" for i in m.issues)
+        assert len(m.landmarks) >= 20
+
+    def test_params_validated(self):
+        with pytest.raises(ValueError, match="band"):
+            MeasureParams(band=0.7)
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    st.lists(st.floats(0, 500), min_size=6, max_size=6),
+    st.floats(min_value=0.01, max_value=1.0),
+)
+def test_lengths_scale_linearly_with_spacing(ys, spacing):
+    lm = pd.DataFrame(
+        {"image": "a", "finger": "index", "landmark": ["MCP", "PIP", "DIP", "TUFT", "TIP", "CMC"],
+         "x": ys[::-1], "y": ys}
+    )
+    a = lengths_from_landmarks(lm, spacing)
+    b = lengths_from_landmarks(lm, 2 * spacing)
+    np.testing.assert_allclose(b.length_mm, 2 * a.length_mm)
+    np.testing.assert_allclose(a.length_mm, a.length_px * spacing)
+
+
+def test_real_images_reach_the_recorded_level(real_data):
+    """The level reached on ../shared/data/real (see README); guards against regressions."""
+    from xrayjoints.io import load_radiograph, read_spacing_table
+
+    base = real_data / "dha"
+    manual = pd.read_csv(base / "landmarks.csv")
+    spacing = read_spacing_table(base / "spacing.csv")
+    parts = [
+        measure(load_radiograph(base / "images" / k)).landmarks_table(k) for k in sorted(manual.image.unique())
+    ]
+    err, presence = landmark_errors(pd.concat(parts), manual[manual.landmark != "CMC"], spacing)
+    n_manual = presence.in_manual.sum()
+    assert len(err) / n_manual >= 0.95
+    assert (err.error_mm <= 2).sum() / n_manual >= 0.55
+    assert err.error_mm.median() <= 1.4
