@@ -331,8 +331,6 @@ def _resolve_growth_plates(
     return out
 
 
-_SMOOTH3 = np.array([0.25, 0.5, 0.25])
-
 #: Half width, in digit widths, of the profile across the axis searched for the bone's edges.
 BONE_SEARCH = 0.4
 
@@ -350,7 +348,11 @@ def bone_centre(prof: np.ndarray, offs: np.ndarray, width: float) -> float | Non
     >>> round(bone_centre(prof, offs, 20.0), 2)
     2.0
     """
-    g = np.gradient(np.convolve(np.pad(np.asarray(prof, float), 1, mode="edge"), _SMOOTH3, "valid"))
+    p = np.asarray(prof, dtype=float)
+    sm = p.copy()
+    sm[1:-1] = 0.25 * p[:-2] + 0.5 * p[1:-1] + 0.25 * p[2:]
+    sm[0], sm[-1] = 0.75 * p[0] + 0.25 * p[1], 0.75 * p[-1] + 0.25 * p[-2]
+    g = np.gradient(sm)
     left = offs < -0.04 * width
     right = offs > 0.04 * width
     if not left.any() or not right.any():
