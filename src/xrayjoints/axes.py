@@ -315,7 +315,8 @@ def track_axis(
     length: float,
     tracked: float | None = None,
     distal_margin: float = 0.9,
-) -> tuple[np.ndarray, int]:
+    return_bone_width: bool = False,
+) -> tuple[np.ndarray, int] | tuple[np.ndarray, int, float | None]:
     """Follow a digit's bones from the fingertip towards the palm.
 
     Parameters
@@ -344,6 +345,9 @@ def track_axis(
         sample per 0.05 finger widths.
     tip_index : int
         Index of `tip` in `points`.
+    bone_width : float or None
+        With `return_bone_width`: median width of the middle and proximal
+        phalanges between their cortical edges (None when not seen).
     """
     h, w = pixels.shape
     step = max(1.0, 0.06 * width)
@@ -353,6 +357,7 @@ def track_axis(
     d = np.asarray(direction, float) / (np.linalg.norm(direction) + 1e-12)
     p = np.asarray(tip, float).copy()
     pts = [p.copy()]
+    spans: list[float] = []
     n_steps = int(length / step)
     n_tracked = int((length if tracked is None else tracked) / step)
     for i in range(n_steps):
@@ -372,7 +377,9 @@ def track_axis(
         rr = q[0] + offsets[None, :] * normal[0] + along[:, None] * d[0]
         cc = q[1] + offsets[None, :] * normal[1] + along[:, None] * d[1]
         prof = _bilinear(pixels, rr.ravel(), cc.ravel()).reshape(3, -1).mean(axis=0)
-        shift = bone_centre(prof, offsets, width)
+        shift, span = bone_centre(prof, offsets, width, with_span=True)
+        if span is not None and 0.8 * width <= i * step <= 3.0 * width:
+            spans.append(span)
         if shift is None:  # no clear bone edges (the pulp, a joint): centre of brightness
             base = np.linspace(prof[0], prof[-1], len(prof))
             wgt = np.where(np.abs(offsets) <= 0.35 * width, np.clip(prof - base, 0, None), 0) ** 2
@@ -395,6 +402,8 @@ def track_axis(
     # smooth along the arc (keeps the ends fixed in place)
     sigma = max(1.0, 0.25 * width / step)
     sm = np.column_stack([ndi.gaussian_filter1d(full[:, k], sigma, mode="nearest") for k in (0, 1)])
+    if return_bone_width:
+        return sm, len(ext), (float(np.median(spans)) if len(spans) >= 5 else None)
     return sm, len(ext)
 
 

@@ -276,6 +276,210 @@ def _run_demo(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+# --------------------------------------------------------------------------- compare
+def _add_compare(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "compare",
+        help="detected vs manual landmarks and lengths: errors, SDR, Bland-Altman, ICC",
+        description="Compare detections (a measure output folder or any landmarks source) with "
+        "manual annotations (SCHEMA CSV, LabelMe folder, COCO keypoints JSON, CVAT XML, or a "
+        "lengths table).",
+    )
+    p.add_argument("detected", help="measure OUTDIR, landmarks.csv, LabelMe folder, COCO, CVAT")
+    p.add_argument("manual", help="the manual annotations (same formats, or a lengths table)")
+    p.add_argument("-o", "--output", required=True, metavar="OUTDIR")
+    p.add_argument("--spacing-file", metavar="CSV", help="spacing.csv (image, spacing_mm)")
+    p.add_argument("--map", metavar="NAMES.json", help="label name -> finger_LANDMARK")
+    p.add_argument(
+        "--tips-are-tuft",
+        action="store_true",
+        help="the manual fingertip points are bone tips: score them against TUFT",
+    )
+    p.set_defaults(func=_run_compare)
+
+
+def _is_lengths_table(path: str) -> bool:
+    p = Path(path)
+    if p.suffix.lower() != ".csv" or not p.is_file():
+        return False
+    cols = set(pd.read_csv(p, nrows=0).columns.str.strip())
+    return not {"x", "y", "landmark"} <= cols and ("segment" in cols or "J1" in cols)
+
+
+def _detected_run(path: str) -> tuple[dict[str, float], dict[str, str]]:
+    """Spacing and image paths recorded by a measure run, when `path` is one."""
+    p = Path(path)
+    folder = p if p.is_dir() else p.parent
+    spacing: dict[str, float] = {}
+    paths: dict[str, str] = {}
+    lengths = folder / "lengths.csv"
+    if lengths.is_file():
+        t = pd.read_csv(lengths, dtype={"image": str}).dropna(subset=["length_mm"])
+        t = t[t.length_px > 0]
+        for key, g in t.groupby("image"):
+            spacing[str(key)] = float((g.length_mm / g.length_px).median())
+    run = folder / "run.json"
+    if run.is_file():
+        try:
+            for item in json.loads(run.read_text()).get("inputs", []):
+                paths[str(item["image"])] = str(item["path"])
+        except (ValueError, KeyError, TypeError):
+            pass
+    return spacing, paths
+
+
+def _run_compare(args: argparse.Namespace) -> int:
+    from PIL import Image
+
+    from . import compare
+    from .annotations import read_annotations, read_mapping, rescale_to_images
+    from .io import read_spacing_table, spacing_for
+    from .measure import lengths_from_landmarks
+    from .report import bland_altman_png, error_boxplot_png, summary_markdown
+    from .stats import read_lengths
+
+    mapping = read_mapping(args.map) if args.map else None
+    notes: list[str] = []
+    det = read_annotations(args.detected, mapping=mapping)
+    run_spacing, run_paths = _detected_run(args.detected)
+    spacing: dict[str, float] = dict(run_spacing)
+    if args.spacing_file:
+        table = read_spacing_table(args.spacing_file)
+        keys = set(det.landmarks.image)
+        spacing = {k: v for k in keys if (v := spacing_for(table, k)) is not None}
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    det_lm = det.landmarks
+    det_keys = sorted(set(det_lm.image))
+
+    if _is_lengths_table(args.manual):
+        manual_lengths = read_lengths(args.manual)
+        manual_lm = None
+        notes.append("the manual table holds lengths, not points: segment lengths compared alone")
+    else:
+        man = read_annotations(args.manual, mapping=mapping, tips_are_tuft=args.tips_are_tuft)
+        if man.warning():
+            notes.append(man.warning())
+            print(f"xrayjoints compare: warning: {man.warning()}", file=sys.stderr)
+        if man.sizes and run_paths:
+            actual = {}
+            keymap = compare.match_keys(list(run_paths), list(man.sizes))
+            for mk, dk in keymap.items():
+                try:
+                    with Image.open(run_paths[dk]) as im:
+                        actual[mk] = im.size
+                except OSError:
+                    pass
+            for k in rescale_to_images(man, actual):
+                notes.append(f"{k}: coordinates rescaled from the annotated image size to the file's")
+        manual_lm = man.landmarks
+        manual_lengths = None
+    man_keys = sorted(set(manual_lm.image) if manual_lm is not None else set(manual_lengths.image))
+    keymap = compare.match_keys(det_keys, man_keys)
+    only_det = sorted(set(det_keys) - set(keymap.values()))
+    only_man = sorted(set(man_keys) - set(keymap))
+    if only_det:
+        notes.append(f"{len(only_det)} detected image(s) without annotations: {', '.join(only_det[:10])}")
+    if only_man:
+        notes.append(f"{len(only_man)} annotated image(s) not detected: {', '.join(only_man[:10])}")
+    if not keymap:
+        raise InputError("no image is in both tables (keys are matched by path, then file stem)")
+    man_spacing = {mk: spacing[dk] for mk, dk in keymap.items() if dk in spacing}
+    all_mm = len(man_spacing) == len(keymap)
+
+    summary = pd.DataFrame(columns=compare.SUMMARY_COLUMNS)
+    if manual_lm is not None:
+        errors, presence = compare.landmark_errors(det_lm, manual_lm, man_spacing)
+        summary = compare.landmark_summary(errors, presence)
+        write_csv_atomic(errors, out / "landmark_errors.csv")
+        write_csv_atomic(summary, out / "landmark_summary.csv")
+        error_boxplot_png(errors, "mm" if all_mm else "px", out / "error_by_landmark.png")
+
+    # segment lengths, in mm where every image has a spacing
+    inv = {dk: mk for mk, dk in keymap.items()}
+    d_len = lengths_from_landmarks(det_lm[det_lm.image.isin(inv)].assign(image=lambda t: t.image.map(inv)), man_spacing)
+    unit = "mm" if all_mm else "px"
+    d_long = d_len.assign(length=d_len[f"length_{unit}"])[["image", "finger", "segment", "length"]]
+    if manual_lm is not None:
+        m_len = lengths_from_landmarks(manual_lm[manual_lm.image.isin(keymap)], man_spacing)
+        m_long = m_len.assign(length=m_len[f"length_{unit}"])[["image", "finger", "segment", "length"]]
+    else:
+        m_long = manual_lengths[manual_lengths.image.isin(keymap)][["image", "finger", "segment", "length"]]
+        unit = "mm" if all_mm else "px"
+    agreement = compare.length_agreement(d_long, m_long, unit=unit)
+    write_csv_atomic(agreement, out / "length_agreement.csv")
+    pairs = d_long.merge(m_long, on=["image", "finger", "segment"], suffixes=("_detected", "_manual"))
+    for seg, g in pairs.groupby("segment"):
+        if len(g) >= 2:
+            bland_altman_png(g, str(seg), unit, out / f"bland_altman_{seg}.png")
+    text = summary_markdown(summary, agreement, n_images=len(keymap), notes=notes)
+    from .batch import atomic_write_text
+
+    atomic_write_text(text, out / "summary.md")
+    print(text)
+    return EXIT_OK
+
+
+def _add_export_labelme(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "export-labelme",
+        help="one LabelMe JSON per image, to correct the detections by hand",
+        description="Write a LabelMe JSON per image with a point per landmark "
+        "(label <finger>_<LANDMARK>), so the detections can be corrected in LabelMe.",
+    )
+    p.add_argument("landmarks", help="landmarks.csv (or a measure OUTDIR)")
+    p.add_argument("images", help="the folder the images were measured from")
+    p.add_argument("-o", "--output", required=True, metavar="DIR")
+    p.set_defaults(func=_run_export_labelme)
+
+
+def _run_export_labelme(args: argparse.Namespace) -> int:
+    from .annotations import export_labelme, read_annotations
+    from .batch import find_images
+
+    lm = read_annotations(args.landmarks).landmarks
+    items, _ = find_images([args.images])
+    images = {i.key: Path(i.path) for i in items}
+    written = export_labelme(lm, images, args.output)
+    print(f"wrote {len(written)} LabelMe files to {args.output}", file=sys.stderr)
+    return EXIT_OK
+
+
+def _add_lengths(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "lengths",
+        help="segment lengths (lengths.csv) from any landmarks table or annotation folder",
+    )
+    p.add_argument("landmarks", help="landmarks.csv, LabelMe folder, COCO JSON or CVAT XML")
+    p.add_argument("-o", "--output", help="write lengths.csv here (default: print)")
+    p.add_argument("--spacing-file", metavar="CSV")
+    p.add_argument("--spacing", type=_positive_float, metavar="MM")
+    p.add_argument("--map", metavar="NAMES.json")
+    p.set_defaults(func=_run_lengths)
+
+
+def _run_lengths(args: argparse.Namespace) -> int:
+    from .annotations import read_annotations, read_mapping
+    from .io import read_spacing_table, spacing_for
+    from .measure import lengths_from_landmarks
+
+    mapping = read_mapping(args.map) if args.map else None
+    ann = read_annotations(args.landmarks, mapping=mapping)
+    if ann.warning():
+        print(f"xrayjoints lengths: warning: {ann.warning()}", file=sys.stderr)
+    spacing: dict[str, float] | float | None = args.spacing
+    if args.spacing_file:
+        table = read_spacing_table(args.spacing_file)
+        spacing = {k: v for k in set(ann.landmarks.image) if (v := spacing_for(table, k)) is not None}
+    lengths = lengths_from_landmarks(ann.landmarks, spacing)
+    if args.output:
+        write_csv_atomic(lengths, Path(args.output))
+        print(f"wrote {len(lengths)} segment lengths to {args.output}", file=sys.stderr)
+    else:
+        print(lengths.to_csv(index=False), end="")
+    return EXIT_OK
+
+
 # --------------------------------------------------------------------------- helpers
 def write_csv_atomic(table: pd.DataFrame, path: Path) -> None:
     """Write a CSV through a temporary file and a rename, so it is never half written."""
@@ -290,6 +494,9 @@ _COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_stats,
     _add_place,
     _add_synth,
+    _add_compare,
+    _add_export_labelme,
+    _add_lengths,
 ]
 
 

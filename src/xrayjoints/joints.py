@@ -335,7 +335,9 @@ def _resolve_growth_plates(
 BONE_SEARCH = 0.4
 
 
-def bone_centre(prof: np.ndarray, offs: np.ndarray, width: float) -> float | None:
+def bone_centre(
+    prof: np.ndarray, offs: np.ndarray, width: float, *, with_span: bool = False
+) -> float | None | tuple[float, float] | tuple[None, None]:
     """Offset of the bone's middle on a profile across a digit, or None.
 
     The bone's two cortical edges are the strongest rise left of the axis and
@@ -356,13 +358,14 @@ def bone_centre(prof: np.ndarray, offs: np.ndarray, width: float) -> float | Non
     left = offs < -0.04 * width
     right = offs > 0.04 * width
     if not left.any() or not right.any():
-        return None
+        return (None, None) if with_span else None
     il = int(np.argmax(np.where(left, g, -np.inf)))
     ir = int(np.argmin(np.where(right, g, np.inf)))
     span = offs[ir] - offs[il]
     if 0.2 * width <= span <= 0.85 * width and g[il] > 0 and g[ir] < 0:
-        return 0.5 * (_peak(g, offs, il) + _peak(-g, offs, ir))
-    return None
+        lo, hi = _peak(g, offs, il), _peak(-g, offs, ir)
+        return (0.5 * (lo + hi), hi - lo) if with_span else 0.5 * (lo + hi)
+    return (None, None) if with_span else None
 
 
 def _peak(g: np.ndarray, offs: np.ndarray, i: int) -> float:

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .anatomy import FINGERS, JOINTS, SEGMENTS, total_segments
+from .anatomy import DIGIT_WIDTH_MM, FINGERS, JOINTS, SEGMENTS, total_segments
 from .axes import DigitAxis, find_tips, identify_fingers, track_axis
 from .errors import NoHandFoundError
 from .hand import digit_mask
@@ -192,9 +192,10 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
         result.issues.append(
             Issue("warning", "uncertain-identity", "which finger is which is uncertain")
         )
-    # a digit's mask can be partly lost (touching neighbours, faint soft tissue): keep each
-    # width within a plausible ratio of the hand's others
-    ref_width = float(np.median([c.width for c in fingers.values()])) / hm.scale
+    # a digit's mask can be partly lost (touching neighbours, faint soft tissue): check each
+    # width against the hand's other digits and the usual width ratios between digits
+    expected = {f: DIGIT_WIDTH_MM[f][0] / DIGIT_WIDTH_MM["index"][0] for f in FINGERS}
+    unit = {f: c.width / hm.scale / expected[f] for f, c in fingers.items()}
     for finger in FINGERS:
         if finger not in fingers:
             result.issues.append(
@@ -202,7 +203,9 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
             )
             continue
         cand = fingers[finger]
-        width = float(np.clip(cand.width / hm.scale, 0.75 * ref_width, 1.4 * ref_width))
+        others = [u for f, u in unit.items() if f != finger] or [unit[finger]]
+        typical = float(np.median(others)) * expected[finger]
+        width = float(np.clip(cand.width / hm.scale, 0.8 * typical, 1.3 * typical))
         reach = (5.0 if finger == "thumb" else 7.0) * width
         tracked = (2.8 if finger == "thumb" else 4.6) * width
         pts, tip_index = track_axis(

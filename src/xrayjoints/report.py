@@ -80,3 +80,110 @@ def draw_overlay(
     if not ok:  # pragma: no cover - OpenCV always encodes a uint8 BGR image
         raise RuntimeError("could not encode the overlay")
     return buf.tobytes()
+
+
+# --------------------------------------------------------------------------- comparison report
+def _pyplot():  # noqa: ANN202
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def bland_altman_png(pairs, segment: str, unit: str, path: Path) -> None:  # noqa: ANN001
+    """Bland-Altman plot of one segment pooled over fingers.
+
+    Parameters
+    ----------
+    pairs : pandas.DataFrame
+        ``finger, length_detected, length_manual`` rows of that segment.
+    """
+    plt = _pyplot()
+    d = pairs["length_detected"].to_numpy(float)
+    r = pairs["length_manual"].to_numpy(float)
+    mean, diff = (d + r) / 2, d - r
+    bias = float(diff.mean())
+    sd = float(diff.std(ddof=1)) if len(diff) > 1 else 0.0
+    fig, ax = plt.subplots(figsize=(6, 4.2), dpi=110)
+    for finger in FINGERS:
+        sel = pairs["finger"].to_numpy() == finger
+        if sel.any():
+            ax.scatter(mean[sel], diff[sel], s=16, label=finger, alpha=0.8)
+    ax.axhline(bias, color="k", lw=1, label=f"bias {bias:+.2f}")
+    for lim in (bias - 1.96 * sd, bias + 1.96 * sd):
+        ax.axhline(lim, color="k", lw=0.8, ls="--")
+    ax.set_xlabel(f"mean of detected and manual {segment} ({unit})")
+    ax.set_ylabel(f"detected - manual ({unit})")
+    ax.set_title(f"Bland-Altman, {segment} (n = {len(d)}; limits bias ± 1.96 SD)")
+    ax.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def error_boxplot_png(errors, unit: str, path: Path) -> None:  # noqa: ANN001
+    """Box plot of the landmark error by landmark type."""
+    plt = _pyplot()
+    col = f"error_{unit}"
+    order = [lm for lm in ("MCP", "PIP", "DIP", "IP", "TUFT", "TIP", "CMC") if lm in set(errors.landmark)]
+    data = [errors.loc[errors.landmark == lm, col].dropna().to_numpy() for lm in order]
+    fig, ax = plt.subplots(figsize=(6, 4), dpi=110)
+    if order:
+        ax.boxplot(data, showfliers=True)
+        ax.set_xticks(range(1, len(order) + 1), order)
+    ax.set_ylabel(f"landmark error ({unit})")
+    ax.set_title("Detected vs manual landmarks")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def summary_markdown(summary, agreement, *, n_images: int, notes: list[str]) -> str:  # noqa: ANN001
+    """``summary.md``: the headline figures of a comparison."""
+    lines = ["# xrayjoints comparison", "", f"Images compared: {n_images}", ""]
+    if not summary.empty:
+        pooled = summary[(summary.finger == "all") & (summary.landmark == "all")]
+        mm = summary["mean_mm"].notna().any()
+        u = "mm" if mm else "px"
+        if not pooled.empty:
+            p = pooled.iloc[0]
+            lines += [
+                "## Landmarks",
+                "",
+                f"- matched {int(p.n)}, missing (manual only) {int(p.missing)}, extra (detected only) {int(p.extra)}",
+                f"- error: mean {p[f'mean_{u}']:.2f} {u}, median {p[f'median_{u}']:.2f} {u}, "
+                f"95th percentile {p[f'p95_{u}']:.2f} {u}",
+            ]
+            if mm:
+                lines.append(
+                    f"- within 2 / 2.5 / 3 / 4 / 10 mm: {100 * p.sdr_2mm:.1f} / {100 * p.sdr_2_5mm:.1f} / "
+                    f"{100 * p.sdr_3mm:.1f} / {100 * p.sdr_4mm:.1f} / {100 * p.sdr_10mm:.1f} %"
+                )
+            lines += ["", f"| landmark | n | missing | mean ({u}) | median ({u}) | p95 ({u}) |" + (" ≤2 mm |" if mm else ""),
+                      "|---|---|---|---|---|---|" + ("---|" if mm else "")]  # fmt: skip
+            for r in summary[(summary.finger == "all") & (summary.landmark != "all")].itertuples():
+                row = (
+                    f"| {r.landmark} | {r.n} | {r.missing} | {getattr(r, f'mean_{u}'):.2f} | "
+                    f"{getattr(r, f'median_{u}'):.2f} | {getattr(r, f'p95_{u}'):.2f} |"
+                )
+                if mm:
+                    row += f" {100 * r.sdr_2mm:.1f} % |"
+                lines.append(row)
+            lines.append("")
+    if agreement is not None and not agreement.empty:
+        lines += ["## Segment lengths (pooled over fingers)", "",
+                  "| segment | n | bias | 95 % limits | MAE | ICC(2,1) [95 % CI] | r | unit |",
+                  "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+        for r in agreement[agreement.finger == "all"].itertuples():
+            lines.append(
+                f"| {r.segment} | {r.n} | {r.bias:+.2f} | {r.loa_low:+.2f} to {r.loa_high:+.2f} | "
+                f"{r.mae:.2f} | {r.icc:.3f} [{r.icc_low:.3f}, {r.icc_high:.3f}] | {r.pearson_r:.3f} | {r.unit} |"
+            )
+        lines.append("")
+    if notes:
+        lines += ["## Notes", "", *[f"- {n}" for n in notes], ""]
+    return "\n".join(lines)
