@@ -211,12 +211,13 @@ def icc_2_1(ratings: np.ndarray) -> tuple[float, float, float]:
     v_num = (a * fj + b) ** 2
     v_den = (a * fj) ** 2 / (k - 1) + b**2 / ((n - 1) * (k - 1))
     v = v_num / v_den if v_den > 0 else math.inf
-    f_fwd = sps.f.ppf(0.975, n - 1, v)
-    f_rev = sps.f.ppf(0.975, v, n - 1)
-    fs = msr / mse if mse > 0 else math.inf
-    lo = n * (msr - f_fwd * mse) / (f_fwd * (k * msc + (k * n - k - n) * mse) + n * msr)
-    hi = n * (f_rev * msr - mse) / (k * msc + (k * n - k - n) * mse + n * f_rev * msr)
-    del fs
+    with np.errstate(all="ignore"):
+        f_fwd = float(sps.f.ppf(0.975, n - 1, v))
+        f_rev = float(sps.f.ppf(0.975, v, n - 1))
+        den_lo = f_fwd * (k * msc + (k * n - k - n) * mse) + n * msr
+        den_hi = k * msc + (k * n - k - n) * mse + n * f_rev * msr
+        lo = n * (msr - f_fwd * mse) / den_lo if den_lo != 0 else math.nan
+        hi = n * (f_rev * msr - mse) / den_hi if den_hi != 0 else math.nan
     return float(icc), float(lo), float(hi)
 
 
