@@ -45,12 +45,16 @@ def _measure_table(images: dict[str, object]) -> pd.DataFrame:
             print(f"  {key}: {exc}", file=sys.stderr)
             continue
         parts.append(m.landmarks_table(key))
-    return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(
-        columns=["image", "finger", "landmark", "x", "y"]
+    return (
+        pd.concat(parts, ignore_index=True)
+        if parts
+        else pd.DataFrame(columns=["image", "finger", "landmark", "x", "y"])
     )
 
 
-def _report(name: str, err: pd.DataFrame, presence: pd.DataFrame, *, mm: bool, rel: pd.Series | None) -> pd.DataFrame:
+def _report(
+    name: str, err: pd.DataFrame, presence: pd.DataFrame, *, mm: bool, rel: pd.Series | None
+) -> pd.DataFrame:
     rows = []
     marks = [m for m in SCORED if m in set(presence.landmark)]
     for lm in [*marks, "all"]:
@@ -66,7 +70,11 @@ def _report(name: str, err: pd.DataFrame, presence: pd.DataFrame, *, mm: bool, r
                 row["within_2mm"] = float((v <= 2).sum() / max(len(p), 1))
                 row["within_4mm"] = float((v <= 4).sum() / max(len(p), 1))
         if rel is not None and len(e):
-            pct = 100 * e["error_px"].to_numpy(float) / e.set_index(["image", "finger"]).index.map(rel).to_numpy(float)
+            pct = (
+                100
+                * e["error_px"].to_numpy(float)
+                / e.set_index(["image", "finger"]).index.map(rel).to_numpy(float)
+            )
             row["median_pct"] = float(np.nanmedian(pct))
             row["within_3pct"] = float((pct <= 3).sum() / max(len(p), 1))
         rows.append(row)
@@ -88,7 +96,9 @@ def bench_real(root: Path) -> list[pd.DataFrame]:
             print(f"{name}: not found under {root}", file=sys.stderr)
             continue
         manual = pd.read_csv(base / "landmarks.csv")
-        spacing = read_spacing_table(base / "spacing.csv") if (base / "spacing.csv").is_file() else {}
+        spacing = (
+            read_spacing_table(base / "spacing.csv") if (base / "spacing.csv").is_file() else {}
+        )
         images = {k: load_radiograph(base / "images" / k) for k in sorted(manual.image.unique())}
         t0 = time.perf_counter()
         det = _measure_table(images)
@@ -125,8 +135,13 @@ def bench_phantoms(n: int, seed: int) -> list[pd.DataFrame]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--real", default=str(Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real"))
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument(
+        "--real",
+        default=str(Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real"),
+    )
     ap.add_argument("--no-real", action="store_true")
     ap.add_argument("--phantoms", type=int, default=40, help="phantoms per preset (0: none)")
     ap.add_argument("--seed", type=int, default=7000)

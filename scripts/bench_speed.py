@@ -39,7 +39,9 @@ def _phantom_dir(n: int, spacing: float) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--images", help="folder of images (default: phantoms)")
     ap.add_argument("--real", help="the shared real set (uses its dha and rsna images)")
     ap.add_argument("-n", type=int, default=12, help="phantoms to make (default 12)")
@@ -47,7 +49,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=2, help="timing repeats (best is kept)")
     args = ap.parse_args(argv)
     if args.real:
-        items, _ = find_images([Path(args.real) / "dha" / "images", Path(args.real) / "rsna" / "images"])
+        items, _ = find_images(
+            [Path(args.real) / "dha" / "images", Path(args.real) / "rsna" / "images"]
+        )
     else:
         folder = Path(args.images) if args.images else _phantom_dir(args.n, args.spacing)
         items, _ = find_images([folder])
@@ -80,8 +84,10 @@ def main(argv: list[str] | None = None) -> int:
             t0 = time.perf_counter()
             run_batch(items, out, workers=workers, overlays=False, progress=False)
             times[workers] = time.perf_counter() - t0
-        print(f"batch, {workers} worker(s): {times[workers]:7.2f} s for {len(items)} images "
-              f"({len(items) / times[workers]:.2f} images/s)")
+        print(
+            f"batch, {workers} worker(s): {times[workers]:7.2f} s for {len(items)} images "
+            f"({len(items) / times[workers]:.2f} images/s)"
+        )
     if cores > 1:
         print(f"speed-up with {cores} workers: {times[1] / times[cores]:.2f} x")
     return 0

@@ -28,7 +28,18 @@ def _measure(args, capsys):
 class TestMeasure:
     def test_folder_end_to_end(self, phantoms, tmp_path, capsys):
         out = tmp_path / "out"
-        code, cap = _measure([phantoms / "images", "-o", out, "--workers", "2", "--spacing-file", phantoms / "spacing.csv"], capsys)
+        code, cap = _measure(
+            [
+                phantoms / "images",
+                "-o",
+                out,
+                "--workers",
+                "2",
+                "--spacing-file",
+                phantoms / "spacing.csv",
+            ],
+            capsys,
+        )
         assert code == 0, cap.err
         lm = pd.read_csv(out / "landmarks.csv")
         assert list(lm.columns) == ["image", "side", "finger", "landmark", "x", "y", "confidence"]
@@ -72,7 +83,20 @@ class TestMeasure:
         a, b = tmp_path / "a", tmp_path / "b"
         args = [phantoms / "images", "--workers", "1", "--no-overlays"]
         assert _measure([*args, "-o", a], capsys)[0] == 0
-        assert _measure([phantoms / "images" / "phantom_0000.png", "--workers", "1", "--no-overlays", "-o", b], capsys)[0] == 0
+        assert (
+            _measure(
+                [
+                    phantoms / "images" / "phantom_0000.png",
+                    "--workers",
+                    "1",
+                    "--no-overlays",
+                    "-o",
+                    b,
+                ],
+                capsys,
+            )[0]
+            == 0
+        )
         code, cap = _measure([*args, "-o", b, "--resume"], capsys)
         assert code == 0
         assert "1 already done" in cap.err
@@ -91,13 +115,19 @@ class TestMeasure:
         out = tmp_path / "out"
         out.mkdir()
         (out / ".xrayjoints.lock").write_text("999999999\n")
-        code, _ = _measure([phantoms / "images" / "phantom_0001.png", "-o", out, "--no-overlays"], capsys)
+        code, _ = _measure(
+            [phantoms / "images" / "phantom_0001.png", "-o", out, "--no-overlays"], capsys
+        )
         assert code == 0
         assert not (out / ".xrayjoints.lock").exists()
 
     @pytest.mark.parametrize(
         "args",
-        [["nope_missing_dir", "-o", "x"], ["--spacing", "-1", ".", "-o", "x"], ["--spacing", "0.1", "--spacing-file", "s.csv", ".", "-o", "x"]],
+        [
+            ["nope_missing_dir", "-o", "x"],
+            ["--spacing", "-1", ".", "-o", "x"],
+            ["--spacing", "0.1", "--spacing-file", "s.csv", ".", "-o", "x"],
+        ],
     )
     def test_usage_errors_exit_2(self, args, tmp_path, capsys, monkeypatch):
         monkeypatch.chdir(tmp_path)

@@ -12,7 +12,13 @@ import pytest
 
 from xrayjoints.annotations import parse_label, read_annotations, rescale_to_images
 from xrayjoints.cli import main
-from xrayjoints.compare import icc_2_1, landmark_errors, landmark_summary, length_agreement, match_keys
+from xrayjoints.compare import (
+    icc_2_1,
+    landmark_errors,
+    landmark_summary,
+    length_agreement,
+    match_keys,
+)
 from xrayjoints.errors import InputError
 
 
@@ -22,8 +28,15 @@ def _manual(n_images=3):
     for i in range(n_images):
         for finger in ("index", "ring"):
             for k, lm in enumerate(("MCP", "PIP", "DIP", "TUFT")):
-                rows.append({"image": f"im{i}.png", "finger": finger, "landmark": lm,
-                             "x": 100 + 10 * i + rng.normal(), "y": 500 - 100 * k + rng.normal()})
+                rows.append(
+                    {
+                        "image": f"im{i}.png",
+                        "finger": finger,
+                        "landmark": lm,
+                        "x": 100 + 10 * i + rng.normal(),
+                        "y": 500 - 100 * k + rng.normal(),
+                    }
+                )
     return pd.DataFrame(rows)
 
 
@@ -67,8 +80,14 @@ class TestLandmarkErrors:
 
 class TestAgreement:
     def test_constant_bias(self):
-        manual = pd.DataFrame({"image": list("abcdef"), "finger": "index", "segment": "J1",
-                               "length": [40.0, 42, 44, 39, 41, 43]})
+        manual = pd.DataFrame(
+            {
+                "image": list("abcdef"),
+                "finger": "index",
+                "segment": "J1",
+                "length": [40.0, 42, 44, 39, 41, 43],
+            }
+        )
         det = manual.assign(length=manual.length + 1.5)
         a = length_agreement(det, manual, unit="mm").set_index(["finger", "segment"])
         row = a.loc[("index", "J1")]
@@ -82,7 +101,10 @@ class TestAgreement:
 
     def test_icc_shrout_fleiss_table2(self):
         """Shrout & Fleiss (1979) Table 2: ICC(2,1) = 0.29."""
-        sf = np.array([[9, 2, 5, 8], [6, 1, 3, 2], [8, 4, 6, 8], [7, 1, 2, 6], [10, 5, 6, 9], [6, 2, 4, 7]], float)
+        sf = np.array(
+            [[9, 2, 5, 8], [6, 1, 3, 2], [8, 4, 6, 8], [7, 1, 2, 6], [10, 5, 6, 9], [6, 2, 4, 7]],
+            float,
+        )
         icc, lo, hi = icc_2_1(sf)
         assert icc == pytest.approx(0.29, abs=0.005)
         assert lo < icc < hi
@@ -92,10 +114,19 @@ class TestAgreement:
         pg = pytest.importorskip("pingouin")
         rng = np.random.default_rng(seed)
         truth = rng.normal(40, 5, 25)
-        ratings = np.column_stack([truth + rng.normal(0, 1, 25), truth + 0.8 + rng.normal(0, 1.5, 25)])
-        long = pd.DataFrame({"target": np.repeat(np.arange(25), 2), "rater": np.tile(["a", "b"], 25),
-                             "score": ratings.ravel()})
-        ref = pg.intraclass_corr(long, targets="target", raters="rater", ratings="score").set_index("Type")
+        ratings = np.column_stack(
+            [truth + rng.normal(0, 1, 25), truth + 0.8 + rng.normal(0, 1.5, 25)]
+        )
+        long = pd.DataFrame(
+            {
+                "target": np.repeat(np.arange(25), 2),
+                "rater": np.tile(["a", "b"], 25),
+                "score": ratings.ravel(),
+            }
+        )
+        ref = pg.intraclass_corr(long, targets="target", raters="rater", ratings="score").set_index(
+            "Type"
+        )
         icc, lo, hi = icc_2_1(ratings)
         row = "ICC2" if "ICC2" in ref.index else "ICC(A,1)"  # the name changed in pingouin 0.6
         assert icc == pytest.approx(ref.loc[row, "ICC"], abs=1e-9)
@@ -116,25 +147,58 @@ class TestFormats:
         assert parse_label("wrist") is None
 
     def test_labelme_folder(self, tmp_path):
-        doc = {"version": "5.4.1", "flags": {}, "imagePath": "../img/a.png", "imageData": None,
-               "imageHeight": 100, "imageWidth": 80,
-               "shapes": [{"label": "index_PIP", "points": [[10.5, 20.5]], "shape_type": "point",
-                           "group_id": None, "flags": {}},
-                          {"label": "wrist", "points": [[1, 1]], "shape_type": "point", "flags": {}},
-                          {"label": "box", "points": [[1, 1], [5, 5]], "shape_type": "rectangle", "flags": {}}]}
+        doc = {
+            "version": "5.4.1",
+            "flags": {},
+            "imagePath": "../img/a.png",
+            "imageData": None,
+            "imageHeight": 100,
+            "imageWidth": 80,
+            "shapes": [
+                {
+                    "label": "index_PIP",
+                    "points": [[10.5, 20.5]],
+                    "shape_type": "point",
+                    "group_id": None,
+                    "flags": {},
+                },
+                {"label": "wrist", "points": [[1, 1]], "shape_type": "point", "flags": {}},
+                {
+                    "label": "box",
+                    "points": [[1, 1], [5, 5]],
+                    "shape_type": "rectangle",
+                    "flags": {},
+                },
+            ],
+        }
         (tmp_path / "a.json").write_text(json.dumps(doc))
         ann = read_annotations(tmp_path)
-        assert ann.landmarks[["image", "finger", "landmark", "x", "y"]].values.tolist() == [["a.png", "index", "PIP", 10.0, 20.0]]
+        assert ann.landmarks[["image", "finger", "landmark", "x", "y"]].values.tolist() == [
+            ["a.png", "index", "PIP", 10.0, 20.0]
+        ]
         assert "wrist" in ann.warning()
         assert ann.sizes == {"a.png": (80, 100)}
 
     def _coco(self, width=200, height=100):
         return {
             "images": [{"id": 1, "file_name": "folder/a.png", "width": width, "height": height}],
-            "categories": [{"id": 1, "name": "hand", "keypoints": ["wrist", "thumb1", "thumb2", "forefinger2"],
-                            "skeleton": []}],
-            "annotations": [{"id": 7, "image_id": 1, "category_id": 1, "num_keypoints": 3,
-                             "keypoints": [5, 5, 2, 10.5, 20.5, 2, 0, 0, 0, 30.5, 40.5, 1]}],
+            "categories": [
+                {
+                    "id": 1,
+                    "name": "hand",
+                    "keypoints": ["wrist", "thumb1", "thumb2", "forefinger2"],
+                    "skeleton": [],
+                }
+            ],
+            "annotations": [
+                {
+                    "id": 7,
+                    "image_id": 1,
+                    "category_id": 1,
+                    "num_keypoints": 3,
+                    "keypoints": [5, 5, 2, 10.5, 20.5, 2, 0, 0, 0, 30.5, 40.5, 1],
+                }
+            ],
         }
 
     def test_coco(self, tmp_path):
@@ -163,12 +227,16 @@ class TestFormats:
 </annotations>"""
         (tmp_path / "a.xml").write_text(xml)
         ann = read_annotations(tmp_path / "a.xml")
-        assert ann.landmarks[["image", "finger", "landmark", "x", "y"]].values.tolist() == [["b.png", "ring", "DIP", 12.0, 8.0]]
+        assert ann.landmarks[["image", "finger", "landmark", "x", "y"]].values.tolist() == [
+            ["b.png", "ring", "DIP", 12.0, 8.0]
+        ]
         assert ann.unknown["tail"] == 1
 
     def test_csv_unknown_landmark_is_one_warning(self, tmp_path):
         p = tmp_path / "m.csv"
-        p.write_text("image,finger,landmark,x,y\na.png,index,PIP,1,2\na.png,index,WRIST,3,4\na.png,index,WRIST2,3,4\n")
+        p.write_text(
+            "image,finger,landmark,x,y\na.png,index,PIP,1,2\na.png,index,WRIST,3,4\na.png,index,WRIST2,3,4\n"
+        )
         ann = read_annotations(p)
         assert len(ann.landmarks) == 1
         assert ann.warning().startswith("2 points with 2 label names")
@@ -184,15 +252,30 @@ def test_labelme_round_trip(tmp_path, capsys):
     images = tmp_path / "images"
     images.mkdir()
     cv2.imwrite(str(images / "h.png"), np.full((300, 200), 90, np.uint8))
-    lm = pd.DataFrame({"image": "h.png", "side": "left", "finger": "index",
-                       "landmark": ["MCP", "PIP", "DIP", "TIP"], "x": 100.0, "y": [250.0, 150.0, 90.0, 40.0],
-                       "confidence": 0.9})
+    lm = pd.DataFrame(
+        {
+            "image": "h.png",
+            "side": "left",
+            "finger": "index",
+            "landmark": ["MCP", "PIP", "DIP", "TIP"],
+            "x": 100.0,
+            "y": [250.0, 150.0, 90.0, 40.0],
+            "confidence": 0.9,
+        }
+    )
     lm.to_csv(tmp_path / "landmarks.csv", index=False)
     out = tmp_path / "labelme"
-    assert main(["export-labelme", str(tmp_path / "landmarks.csv"), str(images), "-o", str(out)]) == 0
+    assert (
+        main(["export-labelme", str(tmp_path / "landmarks.csv"), str(images), "-o", str(out)]) == 0
+    )
     doc = json.loads((out / "h.json").read_text())
     assert (out / doc["imagePath"]).resolve() == (images / "h.png").resolve()
-    assert {s["label"] for s in doc["shapes"]} == {"index_MCP", "index_PIP", "index_DIP", "index_TIP"}
+    assert {s["label"] for s in doc["shapes"]} == {
+        "index_MCP",
+        "index_PIP",
+        "index_DIP",
+        "index_TIP",
+    }
     for shape in doc["shapes"]:
         if shape["label"] == "index_PIP":
             shape["points"][0][1] -= 7.0  # the PIP dragged 7 px towards the tip
@@ -209,8 +292,12 @@ class TestCompareCLI:
         manual = _manual()
         manual.to_csv(tmp_path / "manual.csv", index=False)
         rng = np.random.default_rng(1)
-        det = manual.assign(x=manual.x + rng.normal(0, 3, len(manual)), y=manual.y + rng.normal(0, 3, len(manual)),
-                            confidence=0.9, side="left")
+        det = manual.assign(
+            x=manual.x + rng.normal(0, 3, len(manual)),
+            y=manual.y + rng.normal(0, 3, len(manual)),
+            confidence=0.9,
+            side="left",
+        )
         run = tmp_path / "run"
         run.mkdir()
         det.to_csv(run / "landmarks.csv", index=False)
@@ -221,21 +308,56 @@ class TestCompareCLI:
         sp = tmp_path / "spacing.csv"
         sp.write_text("image,spacing_mm\n" + "".join(f"im{i}.png,0.1\n" for i in range(3)))
         out = tmp_path / "cmp"
-        assert main(["compare", str(run), str(tmp_path / "manual.csv"), "-o", str(out), "--spacing-file", str(sp)]) == 0
-        for name in ("landmark_errors.csv", "landmark_summary.csv", "length_agreement.csv", "summary.md",
-                     "error_by_landmark.png", "bland_altman_J2.png"):
+        assert (
+            main(
+                [
+                    "compare",
+                    str(run),
+                    str(tmp_path / "manual.csv"),
+                    "-o",
+                    str(out),
+                    "--spacing-file",
+                    str(sp),
+                ]
+            )
+            == 0
+        )
+        for name in (
+            "landmark_errors.csv",
+            "landmark_summary.csv",
+            "length_agreement.csv",
+            "summary.md",
+            "error_by_landmark.png",
+            "bland_altman_J2.png",
+        ):
             assert (out / name).is_file(), name
         err = pd.read_csv(out / "landmark_errors.csv")
-        assert list(err.columns) == ["image", "finger", "landmark", "x_detected", "y_detected", "x_manual",
-                                     "y_manual", "error_px", "error_mm"]
+        assert list(err.columns) == [
+            "image",
+            "finger",
+            "landmark",
+            "x_detected",
+            "y_detected",
+            "x_manual",
+            "y_manual",
+            "error_px",
+            "error_mm",
+        ]
         agr = pd.read_csv(out / "length_agreement.csv")
         assert set(agr.unit) == {"mm"}
         assert "Images compared: 3" in capsys.readouterr().out
 
     def test_manual_lengths_only(self, tmp_path, capsys):
         run = self._tables(tmp_path)
-        wide = pd.DataFrame({"image": ["im0.png", "im1.png"], "finger": "index", "J1": [100.0, 101.0], "J2": [60.0, 61.0],
-                             "J3": [50.0, 50.0]})
+        wide = pd.DataFrame(
+            {
+                "image": ["im0.png", "im1.png"],
+                "finger": "index",
+                "J1": [100.0, 101.0],
+                "J2": [60.0, 61.0],
+                "J3": [50.0, 50.0],
+            }
+        )
         wide.to_csv(tmp_path / "wide.csv", index=False)
         out = tmp_path / "cmp"
         assert main(["compare", str(run), str(tmp_path / "wide.csv"), "-o", str(out)]) == 0
@@ -248,7 +370,9 @@ class TestCompareCLI:
         run = self._tables(tmp_path)
         other = _manual().assign(image="zzz.png")
         other.to_csv(tmp_path / "other.csv", index=False)
-        assert main(["compare", str(run), str(tmp_path / "other.csv"), "-o", str(tmp_path / "c")]) == 2
+        assert (
+            main(["compare", str(run), str(tmp_path / "other.csv"), "-o", str(tmp_path / "c")]) == 2
+        )
         assert "no image is in both" in capsys.readouterr().err
 
 
@@ -256,8 +380,23 @@ def test_compare_on_real_data(real_data, tmp_path, capsys):
     """Measure the DHA set and compare with its annotations through the command line."""
     base = real_data / "dha"
     out = tmp_path / "m"
-    assert main(["measure", str(base / "images"), "-o", str(out), "--spacing-file", str(base / "spacing.csv"),
-                 "-q", "--no-overlays", "--workers", "1"]) == 0
+    assert (
+        main(
+            [
+                "measure",
+                str(base / "images"),
+                "-o",
+                str(out),
+                "--spacing-file",
+                str(base / "spacing.csv"),
+                "-q",
+                "--no-overlays",
+                "--workers",
+                "1",
+            ]
+        )
+        == 0
+    )
     cmp = tmp_path / "c"
     assert main(["compare", str(out), str(base / "landmarks.csv"), "-o", str(cmp)]) == 0
     s = pd.read_csv(cmp / "landmark_summary.csv").set_index(["finger", "landmark"])

@@ -63,7 +63,7 @@ class TestAxes:
     def test_five_fingers_named_and_side(self, side):
         ph = make_phantom(7, preset="easy", side=side, spacing_mm=SPACING)
         hm = digit_mask(ph.pixels)
-        fingers, found_side, conf = identify_fingers(find_tips(hm))
+        fingers, found_side, _conf = identify_fingers(find_tips(hm))
         assert set(fingers) == {"thumb", "index", "middle", "ring", "little"}
         assert found_side == side
         truth = ph.landmarks.set_index(["finger", "landmark"])
@@ -88,7 +88,7 @@ class TestJoints:
 
     def test_finds_tip_tuft_and_joints(self):
         # TIP 60; DIP 60+24, PIP +27, MCP +47 (relative 0.48, 0.27, 0.25)
-        prof, w = self._profile([180, 450, 730])
+        prof, _w = self._profile([180, 450, 730])
         found = locate_landmarks(prof, "middle", 100.0, tip_index=70)
         assert found.positions["TIP"] == pytest.approx(60, abs=2)
         assert found.positions["TUFT"] == pytest.approx(85, abs=3)
@@ -97,12 +97,12 @@ class TestJoints:
 
     def test_growth_plate_pair_takes_the_proximal_dip(self):
         # a physis 20 px (0.2 widths) distal to the PIP
-        prof, w = self._profile([180, 450, 730], pairs=[430])
+        prof, _w = self._profile([180, 450, 730], pairs=[430])
         found = locate_landmarks(prof, "middle", 100.0, tip_index=70)
         assert found.positions["PIP"] == pytest.approx(450, abs=1.5)
 
     def test_too_few_dips(self):
-        prof, w = self._profile([180])
+        prof, _w = self._profile([180])
         found = locate_landmarks(prof, "ring", 100.0, tip_index=70)
         assert "DIP" not in found.positions
         assert any(code == "joints-not-found" for code, _ in found.warnings)
@@ -128,7 +128,15 @@ class TestMeasure:
 
     def test_lengths_table(self, measured):
         lengths = measured.lengths_table("a")
-        assert list(lengths.columns) == ["image", "side", "finger", "segment", "length_px", "length_mm", "relative"]
+        assert list(lengths.columns) == [
+            "image",
+            "side",
+            "finger",
+            "segment",
+            "length_px",
+            "length_mm",
+            "relative",
+        ]
         np.testing.assert_allclose(lengths.length_mm, lengths.length_px * SPACING)
         rel = lengths.dropna(subset=["relative"])
         main = rel[rel.segment.isin(["J1", "J2", "J3"])]
@@ -184,8 +192,13 @@ class TestMeasure:
 )
 def test_lengths_scale_linearly_with_spacing(ys, spacing):
     lm = pd.DataFrame(
-        {"image": "a", "finger": "index", "landmark": ["MCP", "PIP", "DIP", "TUFT", "TIP", "CMC"],
-         "x": ys[::-1], "y": ys}
+        {
+            "image": "a",
+            "finger": "index",
+            "landmark": ["MCP", "PIP", "DIP", "TUFT", "TIP", "CMC"],
+            "x": ys[::-1],
+            "y": ys,
+        }
     )
     a = lengths_from_landmarks(lm, spacing)
     b = lengths_from_landmarks(lm, 2 * spacing)
@@ -201,7 +214,8 @@ def test_real_images_reach_the_recorded_level(real_data):
     manual = pd.read_csv(base / "landmarks.csv")
     spacing = read_spacing_table(base / "spacing.csv")
     parts = [
-        measure(load_radiograph(base / "images" / k)).landmarks_table(k) for k in sorted(manual.image.unique())
+        measure(load_radiograph(base / "images" / k)).landmarks_table(k)
+        for k in sorted(manual.image.unique())
     ]
     err, presence = landmark_errors(pd.concat(parts), manual[manual.landmark != "CMC"], spacing)
     n_manual = presence.in_manual.sum()

@@ -46,15 +46,32 @@ _NUMBERED = {
     "finger": {1: "MCP", 2: "PIP", 3: "DIP", 4: "TIP"},
 }
 _FINGER_WORDS = {
-    "thumb": "thumb", "pollex": "thumb", "index": "index", "forefinger": "index",
-    "fore": "index", "pointer": "index", "grooming": "index", "middle": "middle",
-    "ring": "ring", "little": "little", "pinky": "little", "pinkie": "little",
+    "thumb": "thumb",
+    "pollex": "thumb",
+    "index": "index",
+    "forefinger": "index",
+    "fore": "index",
+    "pointer": "index",
+    "grooming": "index",
+    "middle": "middle",
+    "ring": "ring",
+    "little": "little",
+    "pinky": "little",
+    "pinkie": "little",
     "small": "little",
-}  # fmt: skip
+}
 _LANDMARK_WORDS = {
-    "cmc": "CMC", "mcp": "MCP", "pip": "PIP", "dip": "DIP", "ip": "IP", "tip": "TIP",
-    "fingertip": "TIP", "tuft": "TUFT", "bonetip": "TUFT", "bone_tip": "TUFT",
-}  # fmt: skip
+    "cmc": "CMC",
+    "mcp": "MCP",
+    "pip": "PIP",
+    "dip": "DIP",
+    "ip": "IP",
+    "tip": "TIP",
+    "fingertip": "TIP",
+    "tuft": "TUFT",
+    "bonetip": "TUFT",
+    "bone_tip": "TUFT",
+}
 
 
 @dataclass
@@ -105,7 +122,9 @@ def read_mapping(path: str | os.PathLike[str]) -> dict[str, tuple[str, str]]:
         else:
             parsed = None
         if parsed is None:
-            raise InputError(f"mapping of {label!r}: {target!r} is not a finger landmark", path=str(p))
+            raise InputError(
+                f"mapping of {label!r}: {target!r} is not a finger landmark", path=str(p)
+            )
         out[str(label)] = parsed
     return out
 
@@ -120,7 +139,9 @@ def _checked(finger: object, landmark: object) -> tuple[str, str] | None:
     return f, lm
 
 
-def parse_label(label: str, mapping: dict[str, tuple[str, str]] | None = None) -> tuple[str, str] | None:
+def parse_label(
+    label: str, mapping: dict[str, tuple[str, str]] | None = None
+) -> tuple[str, str] | None:
     """(finger, landmark) of an annotation label, or None.
 
     Examples
@@ -214,7 +235,9 @@ def read_annotations(
     except InputError as exc:
         raise exc.with_path(str(p)) if not exc.path else exc from None
     except (ValueError, KeyError, TypeError, ET.ParseError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read annotations ({type(exc).__name__}: {exc})", path=str(p)) from None
+        raise InputError(
+            f"cannot read annotations ({type(exc).__name__}: {exc})", path=str(p)
+        ) from None
     if tips_are_tuft:
         lm = ann.landmarks
         ann.landmarks = lm.assign(landmark=lm.landmark.replace({"TIP": "TUFT"}))
@@ -231,7 +254,9 @@ def _read_csv(path: Path, mapping: dict[str, tuple[str, str]] | None) -> Annotat
     for idx, r in df.iterrows():
         parsed = None
         if mapping:
-            parsed = mapping.get(f"{r['finger']}_{r['landmark']}") or mapping.get(str(r["landmark"]))
+            parsed = mapping.get(f"{r['finger']}_{r['landmark']}") or mapping.get(
+                str(r["landmark"])
+            )
         if parsed is None:
             parsed = _checked(r["finger"], r["landmark"])
         if parsed is None:
@@ -239,11 +264,19 @@ def _read_csv(path: Path, mapping: dict[str, tuple[str, str]] | None) -> Annotat
             continue
         x, y = pd.to_numeric(r["x"], errors="coerce"), pd.to_numeric(r["y"], errors="coerce")
         if not (np.isfinite(x) and np.isfinite(y)):
-            raise InputError(f"line {int(idx) + 2}: x, y must be numbers, got {r['x']!r}, {r['y']!r}")
+            raise InputError(
+                f"line {int(idx) + 2}: x, y must be numbers, got {r['x']!r}, {r['y']!r}"
+            )
         side = r.get("side", "")
         rows.append(
-            {"image": str(r["image"]), "side": "" if pd.isna(side) else side,
-             "finger": parsed[0], "landmark": parsed[1], "x": float(x), "y": float(y)}  # fmt: skip
+            {
+                "image": str(r["image"]),
+                "side": "" if pd.isna(side) else side,
+                "finger": parsed[0],
+                "landmark": parsed[1],
+                "x": float(x),
+                "y": float(y),
+            }
         )
     return Annotations(_table(rows), unknown)
 
@@ -280,8 +313,14 @@ def _read_labelme_files(
                 continue
             x, y = shape["points"][0]
             rows.append(
-                {"image": key, "side": "", "finger": parsed[0], "landmark": parsed[1],
-                 "x": float(x) - 0.5, "y": float(y) - 0.5}  # fmt: skip
+                {
+                    "image": key,
+                    "side": "",
+                    "finger": parsed[0],
+                    "landmark": parsed[1],
+                    "x": float(x) - 0.5,
+                    "y": float(y) - 0.5,
+                }
             )
     return Annotations(_table(rows), unknown, sizes)
 
@@ -312,8 +351,14 @@ def _read_coco(data: dict, mapping: dict[str, tuple[str, str]] | None) -> Annota
                 unknown[name] += 1
                 continue
             rows.append(
-                {"image": key, "side": "", "finger": parsed[0], "landmark": parsed[1],
-                 "x": float(x) - 0.5, "y": float(y) - 0.5}  # fmt: skip
+                {
+                    "image": key,
+                    "side": "",
+                    "finger": parsed[0],
+                    "landmark": parsed[1],
+                    "x": float(x) - 0.5,
+                    "y": float(y) - 0.5,
+                }
             )
     return Annotations(_table(rows), unknown, sizes)
 
@@ -334,8 +379,14 @@ def _read_cvat(path: Path, mapping: dict[str, tuple[str, str]] | None) -> Annota
             first = pts.get("points", "").split(";")[0]
             x, y = (float(v) for v in first.split(","))
             rows.append(
-                {"image": key, "side": "", "finger": parsed[0], "landmark": parsed[1],
-                 "x": x - 0.5, "y": y - 0.5}  # fmt: skip
+                {
+                    "image": key,
+                    "side": "",
+                    "finger": parsed[0],
+                    "landmark": parsed[1],
+                    "x": x - 0.5,
+                    "y": y - 0.5,
+                }
             )
     return Annotations(_table(rows), unknown, sizes)
 

@@ -395,7 +395,11 @@ def track_axis(
     track = np.array(pts)
     # distal extension beyond the skeleton's tip, straight
     d0 = track[min(len(track) - 1, 8)] - track[0]
-    d0 = d0 / (np.linalg.norm(d0) + 1e-12) if np.linalg.norm(d0) > 0 else np.asarray(direction, float)
+    d0 = (
+        d0 / (np.linalg.norm(d0) + 1e-12)
+        if np.linalg.norm(d0) > 0
+        else np.asarray(direction, float)
+    )
     n_ext = int(distal_margin * width / step)
     ext = np.array([track[0] - (k * step) * d0 for k in range(n_ext, 0, -1)]).reshape(-1, 2)
     full = np.vstack([ext, track]) if len(ext) else track
@@ -411,7 +415,13 @@ def tips_table(cands: list[TipCandidate]) -> pd.DataFrame:
     """Candidates as a table (for debugging and the overlay)."""
     return pd.DataFrame(
         [
-            {"row": c.tip[0], "col": c.tip[1], "width": c.width, "length": c.length, "score": c.score}
+            {
+                "row": c.tip[0],
+                "col": c.tip[1],
+                "width": c.width,
+                "length": c.length,
+                "score": c.score,
+            }
             for c in cands
         ]
     )

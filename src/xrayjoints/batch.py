@@ -23,7 +23,7 @@ import sys
 import tempfile
 import time
 import traceback
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import TimeoutError as FutureTimeout
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -96,7 +96,9 @@ class ImageItem:
     key: str
 
 
-def find_images(inputs: Iterable[str | os.PathLike[str]]) -> tuple[list[ImageItem], list[dict[str, str]]]:
+def find_images(
+    inputs: Iterable[str | os.PathLike[str]],
+) -> tuple[list[ImageItem], list[dict[str, str]]]:
     """Image files under the inputs, and the problems met on the way.
 
     Folders are searched recursively without following symbolic links to
@@ -217,7 +219,9 @@ def process_image(
                 rec.issues.append(_issue(item.key, "warning", "odd-input", str(w.message)))
         if rg.spacing_mm is None:
             rec.issues.append(
-                _issue(item.key, "warning", "no-spacing", "no pixel spacing known: lengths in px only")
+                _issue(
+                    item.key, "warning", "no-spacing", "no pixel spacing known: lengths in px only"
+                )
             )
         rec.landmarks = m.landmarks_table(item.key).to_dict("records")
         rec.lengths = m.lengths_table(item.key).to_dict("records")
@@ -234,7 +238,9 @@ def process_image(
         exc.path = None  # the key is in its own column
         rec.issues.append(_issue(item.key, "error", exc.code, str(exc)))
     except MemoryError:
-        rec.issues.append(_issue(item.key, "error", "too-large", "not enough memory for this image"))
+        rec.issues.append(
+            _issue(item.key, "error", "too-large", "not enough memory for this image")
+        )
     except Exception as exc:  # a bug: report it, keep the batch going
         log.debug("internal error on %s", item.path, exc_info=True)
         where = traceback.extract_tb(exc.__traceback__)[-1]
@@ -335,7 +341,9 @@ def _load_parts(parts_dir: Path) -> dict[str, ImageRecord]:
     return out
 
 
-def _tables(records: dict[str, ImageRecord], extra_issues: list[dict[str, str]]) -> dict[str, pd.DataFrame]:
+def _tables(
+    records: dict[str, ImageRecord], extra_issues: list[dict[str, str]]
+) -> dict[str, pd.DataFrame]:
     from .measure import LANDMARK_COLUMNS, LENGTH_COLUMNS
 
     keys = sorted(records)
@@ -363,7 +371,9 @@ def _tables(records: dict[str, ImageRecord], extra_issues: list[dict[str, str]])
     }
 
 
-def _write_tables(outdir: Path, records: dict[str, ImageRecord], extra: list[dict[str, str]]) -> None:
+def _write_tables(
+    outdir: Path, records: dict[str, ImageRecord], extra: list[dict[str, str]]
+) -> None:
     for name, table in _tables(records, extra).items():
         atomic_write_csv(table, outdir / name)
 
@@ -381,6 +391,7 @@ def run_batch(
     progress: bool = True,
     extra_issues: list[dict[str, str]] | None = None,
     run_info: dict[str, Any] | None = None,
+    worker: Callable[..., ImageRecord] | None = None,
 ) -> BatchSummary:
     """Measure `items` into `outdir`; see the module docstring for the guarantees.
 
@@ -406,6 +417,9 @@ def run_batch(
         Issues met before the batch (unlistable folders).
     run_info : dict, optional
         Written into ``run.json``.
+    worker : callable, optional
+        The per-image function, :func:`process_image` by default (tests put a
+        crashing or hanging one here).
 
     Returns
     -------
@@ -438,8 +452,12 @@ def run_batch(
         bar = _progress(len(todo), progress)
         last_write = time.monotonic()
         try:
-            for rec in _execute(todo, spacing_of, params, overlay_dir, workers, timeout):
-                atomic_write_text(json.dumps(asdict(rec), default=_json_default), parts_dir / _part_name(rec.key))
+            for rec in _execute(
+                todo, spacing_of, params, overlay_dir, workers, timeout, worker or process_image
+            ):
+                atomic_write_text(
+                    json.dumps(asdict(rec), default=_json_default), parts_dir / _part_name(rec.key)
+                )
                 records[rec.key] = rec
                 for iss in rec.issues:
                     if iss["level"] == "error":
@@ -465,8 +483,15 @@ def run_batch(
             "python": sys.version.split()[0],
             "started": time.strftime("%Y-%m-%dT%H:%M:%S%z", time.localtime(started)),
             "seconds": round(summary.seconds, 3),
-            "parameters": asdict(params) if params is not None and hasattr(params, "__dataclass_fields__") else {},
-            "options": {"workers": workers, "timeout": timeout, "overlays": overlays, "resume": resume},
+            "parameters": asdict(params)
+            if params is not None and hasattr(params, "__dataclass_fields__")
+            else {},
+            "options": {
+                "workers": workers,
+                "timeout": timeout,
+                "overlays": overlays,
+                "resume": resume,
+            },
             "counts": {k: v for k, v in asdict(summary).items() if k.startswith("n_")},
             "inputs": [
                 {"image": k, "path": records[k].path, "sha256": records[k].sha256}
@@ -474,7 +499,9 @@ def run_batch(
             ],
             **(run_info or {}),
         }
-        atomic_write_text(json.dumps(info, indent=2, default=_json_default) + "\n", out / "run.json")
+        atomic_write_text(
+            json.dumps(info, indent=2, default=_json_default) + "\n", out / "run.json"
+        )
     return summary
 
 
@@ -501,6 +528,24 @@ def _progress(total: int, enabled: bool) -> Any:
     )
 
 
+def _warm_up() -> None:
+    """Import and JIT-compile in a fresh worker, so that the per-image timeout measures work."""
+    import warnings
+
+    import numpy as np
+
+    from . import measure  # noqa: F401
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        from skan import Skeleton, summarize
+
+        tiny = np.zeros((7, 7), bool)
+        tiny[3, 1:6] = True
+        tiny[1:6, 3] = True
+        summarize(Skeleton(tiny), separator="_")
+
+
 def _execute(
     todo: list[ImageItem],
     spacing_of: Any,
@@ -508,21 +553,26 @@ def _execute(
     overlay_dir: str | None,
     workers: int | None,
     timeout: float,
+    func: Callable[..., ImageRecord],
 ) -> Iterator[ImageRecord]:
     """Yield one record per item, as they finish."""
     n = workers or os.cpu_count() or 1
-    if n <= 1 or len(todo) <= 1:
+    if n <= 1:  # in this process: no timeout, but no start-up cost either
         for item in todo:
-            yield process_image(item, spacing_mm=spacing_of(item), params=params, overlay_dir=overlay_dir)
+            yield func(item, spacing_mm=spacing_of(item), params=params, overlay_dir=overlay_dir)
         return
     from pebble import ProcessExpired, ProcessPool
 
-    with ProcessPool(max_workers=min(n, len(todo))) as pool:
+    with ProcessPool(max_workers=min(n, len(todo)), initializer=_warm_up) as pool:
         futures = {
             pool.schedule(
-                process_image,
+                func,
                 args=(item,),
-                kwargs={"spacing_mm": spacing_of(item), "params": params, "overlay_dir": overlay_dir},
+                kwargs={
+                    "spacing_mm": spacing_of(item),
+                    "params": params,
+                    "overlay_dir": overlay_dir,
+                },
                 timeout=timeout,
             ): item
             for item in todo
@@ -539,7 +589,9 @@ def _execute(
                 except FutureTimeout:
                     rec = ImageRecord(item.key, item.path, _sha256(item.path))
                     rec.issues.append(
-                        _issue(item.key, "error", "timeout", f"took longer than {timeout:g} s; skipped")
+                        _issue(
+                            item.key, "error", "timeout", f"took longer than {timeout:g} s; skipped"
+                        )
                     )
                     yield rec
                 except ProcessExpired as exc:

@@ -174,7 +174,9 @@ def _add_measure(sub: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--output", required=True, metavar="OUTDIR", help="output folder")
     p.add_argument("--workers", type=_positive_int, help="processes (default: every core)")
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--spacing", type=_positive_float, metavar="MM", help="pixel size for every image")
+    g.add_argument(
+        "--spacing", type=_positive_float, metavar="MM", help="pixel size for every image"
+    )
     g.add_argument("--spacing-file", metavar="CSV", help="spacing.csv: image, spacing_mm")
     p.add_argument("--no-overlays", action="store_true", help="do not draw overlays/")
     p.add_argument("--resume", action="store_true", help="skip images already measured in OUTDIR")
@@ -267,7 +269,10 @@ def _run_demo(args: argparse.Namespace) -> int:
         f"{100 * pooled.sdr_2mm:.0f} %, within 4 mm {100 * pooled.sdr_4mm:.0f} %"
     )
     per = table[(table.finger == "all") & (table.landmark != "all")]
-    print("  by landmark: " + ", ".join(f"{r.landmark} {r.median_mm:.2f} mm" for r in per.itertuples()))
+    print(
+        "  by landmark: "
+        + ", ".join(f"{r.landmark} {r.median_mm:.2f} mm" for r in per.itertuples())
+    )
     if not st.empty:
         print("\nrelative lengths (mean [min, max]) of the measured phantoms:")
         for r in st[st.segment.isin(["J1", "J2", "J3"])].itertuples():
@@ -371,7 +376,9 @@ def _run_compare(args: argparse.Namespace) -> int:
                 except OSError:
                     pass
             for k in rescale_to_images(man, actual):
-                notes.append(f"{k}: coordinates rescaled from the annotated image size to the file's")
+                notes.append(
+                    f"{k}: coordinates rescaled from the annotated image size to the file's"
+                )
         manual_lm = man.landmarks
         manual_lengths = None
     man_keys = sorted(set(manual_lm.image) if manual_lm is not None else set(manual_lengths.image))
@@ -379,7 +386,9 @@ def _run_compare(args: argparse.Namespace) -> int:
     only_det = sorted(set(det_keys) - set(keymap.values()))
     only_man = sorted(set(man_keys) - set(keymap))
     if only_det:
-        notes.append(f"{len(only_det)} detected image(s) without annotations: {', '.join(only_det[:10])}")
+        notes.append(
+            f"{len(only_det)} detected image(s) without annotations: {', '.join(only_det[:10])}"
+        )
     if only_man:
         notes.append(f"{len(only_man)} annotated image(s) not detected: {', '.join(only_man[:10])}")
     if not keymap:
@@ -397,18 +406,26 @@ def _run_compare(args: argparse.Namespace) -> int:
 
     # segment lengths, in mm where every image has a spacing
     inv = {dk: mk for mk, dk in keymap.items()}
-    d_len = lengths_from_landmarks(det_lm[det_lm.image.isin(inv)].assign(image=lambda t: t.image.map(inv)), man_spacing)
+    d_len = lengths_from_landmarks(
+        det_lm[det_lm.image.isin(inv)].assign(image=lambda t: t.image.map(inv)), man_spacing
+    )
     unit = "mm" if all_mm else "px"
     d_long = d_len.assign(length=d_len[f"length_{unit}"])[["image", "finger", "segment", "length"]]
     if manual_lm is not None:
         m_len = lengths_from_landmarks(manual_lm[manual_lm.image.isin(keymap)], man_spacing)
-        m_long = m_len.assign(length=m_len[f"length_{unit}"])[["image", "finger", "segment", "length"]]
+        m_long = m_len.assign(length=m_len[f"length_{unit}"])[
+            ["image", "finger", "segment", "length"]
+        ]
     else:
-        m_long = manual_lengths[manual_lengths.image.isin(keymap)][["image", "finger", "segment", "length"]]
+        m_long = manual_lengths[manual_lengths.image.isin(keymap)][
+            ["image", "finger", "segment", "length"]
+        ]
         unit = "mm" if all_mm else "px"
     agreement = compare.length_agreement(d_long, m_long, unit=unit)
     write_csv_atomic(agreement, out / "length_agreement.csv")
-    pairs = d_long.merge(m_long, on=["image", "finger", "segment"], suffixes=("_detected", "_manual"))
+    pairs = d_long.merge(
+        m_long, on=["image", "finger", "segment"], suffixes=("_detected", "_manual")
+    )
     for seg, g in pairs.groupby("segment"):
         if len(g) >= 2:
             bland_altman_png(g, str(seg), unit, out / f"bland_altman_{seg}.png")
@@ -470,7 +487,9 @@ def _run_lengths(args: argparse.Namespace) -> int:
     spacing: dict[str, float] | float | None = args.spacing
     if args.spacing_file:
         table = read_spacing_table(args.spacing_file)
-        spacing = {k: v for k in set(ann.landmarks.image) if (v := spacing_for(table, k)) is not None}
+        spacing = {
+            k: v for k in set(ann.landmarks.image) if (v := spacing_for(table, k)) is not None
+        }
     lengths = lengths_from_landmarks(ann.landmarks, spacing)
     if args.output:
         write_csv_atomic(lengths, Path(args.output))

@@ -16,10 +16,10 @@ from scipy import stats as sps
 from .anatomy import FINGERS, LANDMARKS
 
 __all__ = [
+    "AGREEMENT_COLUMNS",
     "ERROR_COLUMNS",
     "SDR_RADII_MM",
     "SUMMARY_COLUMNS",
-    "AGREEMENT_COLUMNS",
     "icc_2_1",
     "landmark_errors",
     "landmark_summary",
@@ -107,7 +107,13 @@ def landmark_errors(
     cols = ["image", "finger", "landmark", "x", "y"]
     det = det[cols].drop_duplicates(["image", "finger", "landmark"])
     man = man[cols].drop_duplicates(["image", "finger", "landmark"])
-    both = det.merge(man, on=["image", "finger", "landmark"], how="outer", suffixes=("_detected", "_manual"), indicator=True)
+    both = det.merge(
+        man,
+        on=["image", "finger", "landmark"],
+        how="outer",
+        suffixes=("_detected", "_manual"),
+        indicator=True,
+    )
     presence = both[["image", "finger", "landmark"]].assign(
         in_detected=both["_merge"] != "right_only", in_manual=both["_merge"] != "left_only"
     )
@@ -245,13 +251,28 @@ def length_agreement(detected: pd.DataFrame, manual: pd.DataFrame, *, unit: str)
         bias = float(diff.mean())
         sd = float(diff.std(ddof=1)) if len(diff) > 1 else math.nan
         icc, lo, hi = icc_2_1(np.column_stack([d, r])) if len(d) > 1 else (math.nan,) * 3
-        pr = float(np.corrcoef(d, r)[0, 1]) if len(d) > 2 and d.std() > 0 and r.std() > 0 else math.nan
+        pr = (
+            float(np.corrcoef(d, r)[0, 1])
+            if len(d) > 2 and d.std() > 0 and r.std() > 0
+            else math.nan
+        )
         rows.append(
             {
-                "finger": f, "segment": s, "n": len(g), "mean_detected": float(d.mean()),
-                "mean_manual": float(r.mean()), "mae": float(np.abs(diff).mean()), "bias": bias,
-                "sd_diff": sd, "loa_low": bias - 1.96 * sd, "loa_high": bias + 1.96 * sd,
-                "icc": icc, "icc_low": lo, "icc_high": hi, "pearson_r": pr, "unit": unit,
-            }  # fmt: skip
+                "finger": f,
+                "segment": s,
+                "n": len(g),
+                "mean_detected": float(d.mean()),
+                "mean_manual": float(r.mean()),
+                "mae": float(np.abs(diff).mean()),
+                "bias": bias,
+                "sd_diff": sd,
+                "loa_low": bias - 1.96 * sd,
+                "loa_high": bias + 1.96 * sd,
+                "icc": icc,
+                "icc_low": lo,
+                "icc_high": hi,
+                "pearson_r": pr,
+                "unit": unit,
+            }
         )
     return pd.DataFrame(rows, columns=AGREEMENT_COLUMNS)

@@ -70,9 +70,7 @@ def to_work(
     return img, scale
 
 
-def digit_mask(
-    pixels: npt.NDArray[np.floating], *, long_side: int = WORK_LONG_SIDE
-) -> HandMask:
+def digit_mask(pixels: npt.NDArray[np.floating], *, long_side: int = WORK_LONG_SIDE) -> HandMask:
     """Mask of the digits, found by their width, at working resolution.
 
     Parameters
@@ -107,10 +105,12 @@ def digit_mask(
     threshold = max(med + 6.0 * mad, 0.2 * otsu)
     mask = (tophat > threshold).astype(np.uint8)
     # drop what is thinner than a finger: film edges, letter strokes, noise
-    r = max(2, int(round(0.006 * n)))
+    r = max(2, round(0.006 * n))
     thin = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
     mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, thin)
-    mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3)))
+    mask = cv2.morphologyEx(
+        mask, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
+    )
     # fill holes (the dark joint spaces inside a digit's outline): background
     # components that do not reach the image border
     inv = (1 - mask).astype(np.uint8)

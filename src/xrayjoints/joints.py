@@ -138,7 +138,9 @@ def sample_profile(
     return Profile(s, acc / lines, pts)
 
 
-def _half_crossing(values: np.ndarray, s: np.ndarray, i0: int, i1: int, lo: float, hi: float) -> float:
+def _half_crossing(
+    values: np.ndarray, s: np.ndarray, i0: int, i1: int, lo: float, hi: float
+) -> float:
     """Arc length where `values` first crosses (lo+hi)/2 going from i0 to i1."""
     half = 0.5 * (lo + hi)
     rng = range(i0, i1) if i1 > i0 else range(i0, i1, -1)
@@ -186,7 +188,7 @@ def locate_landmarks(
     s, raw = profile.s, profile.values
     n = len(s)
     ds = float(s[1] - s[0]) if n > 1 else 1.0
-    px = lambda frac: max(1, int(round(frac * width / ds)))  # noqa: E731  (width fraction -> samples)
+    px = lambda frac: max(1, round(frac * width / ds))  # noqa: E731  (width fraction -> samples)
     if n < px(2.0):
         out.warnings.append(("axis-too-short", f"the {finger}'s axis is too short to measure"))
         return out
@@ -218,10 +220,17 @@ def locate_landmarks(
     # --- TUFT: the rise from soft tissue to bone, 0.08-0.6 widths proximal to the skin
     a, b = min(n - 2, i_skin + px(0.08)), min(n - 2, i_skin + px(0.6))
     i_tuft = a + int(np.argmax(grad[a : b + 1])) if b > a else a
-    bone = float(np.percentile(v[i_tuft : min(n, i_tuft + px(0.5))], 90)) if i_tuft < n - 1 else soft
+    bone = (
+        float(np.percentile(v[i_tuft : min(n, i_tuft + px(0.5))], 90)) if i_tuft < n - 1 else soft
+    )
     # the tuft tapers to a point, so the bone ends early in the rise (40 % of the way)
     s_tuft = _half_crossing(
-        v, s, max(0, i_tuft - px(0.15)), min(n - 2, i_tuft + px(0.1)), soft, soft + 0.8 * (bone - soft)
+        v,
+        s,
+        max(0, i_tuft - px(0.15)),
+        min(n - 2, i_tuft + px(0.1)),
+        soft,
+        soft + 0.8 * (bone - soft),
     )
     out.positions["TUFT"] = s_tuft
     contrast = max(bone - soft, 1e-6)
@@ -337,7 +346,7 @@ BONE_SEARCH = 0.4
 
 def bone_centre(
     prof: np.ndarray, offs: np.ndarray, width: float, *, with_span: bool = False
-) -> float | None | tuple[float, float] | tuple[None, None]:
+) -> float | tuple[float, float] | tuple[None, None] | None:
     """Offset of the bone's middle on a profile across a digit, or None.
 
     The bone's two cortical edges are the strongest rise left of the axis and

@@ -27,8 +27,8 @@ __all__ = [
     "LENGTH_COLUMNS",
     "Issue",
     "Landmark",
-    "Measurement",
     "MeasureParams",
+    "Measurement",
     "lengths_from_landmarks",
     "measure",
 ]
@@ -198,9 +198,7 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
     unit = {f: c.width / hm.scale / expected[f] for f, c in fingers.items()}
     for finger in FINGERS:
         if finger not in fingers:
-            result.issues.append(
-                Issue("warning", "finger-missing", f"the {finger} was not found")
-            )
+            result.issues.append(Issue("warning", "finger-missing", f"the {finger} was not found"))
             continue
         cand = fingers[finger]
         others = [u for f, u in unit.items() if f != finger] or [unit[finger]]
@@ -215,7 +213,7 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
         profile = sample_profile(pixels, pts, band=params.band * width, step=step)
         # the skeleton's tip in profile samples
         arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
-        tip_sample = int(round(arc[min(tip_index, len(arc) - 1)] / step))
+        tip_sample = round(arc[min(tip_index, len(arc) - 1)] / step)
         found = locate_landmarks(profile, finger, width, tip_index=tip_sample)
         result.axes[finger] = DigitAxis(finger, pts, width, tip_index, conf)
         for code, message in found.warnings:
@@ -226,7 +224,9 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
             c = found.confidence.get(name, 0.5) * (0.5 + 0.5 * min(conf, 1.0))
             if c < params.min_confidence:
                 result.issues.append(
-                    Issue("warning", "low-confidence", f"the {finger}'s {name} was dropped ({c:.2f})")
+                    Issue(
+                        "warning", "low-confidence", f"the {finger}'s {name} was dropped ({c:.2f})"
+                    )
                 )
                 continue
             if name in JOINTS[finger]:
@@ -237,7 +237,9 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
         missing = [j for j in JOINTS[finger] if j not in found.positions]
         if missing and not any(code == "joints-not-found" for code, _ in found.warnings):
             result.issues.append(
-                Issue("warning", "landmark-missing", f"the {finger}'s {', '.join(missing)} not found")
+                Issue(
+                    "warning", "landmark-missing", f"the {finger}'s {', '.join(missing)} not found"
+                )
             )
     return result
 

@@ -48,7 +48,11 @@ def draw_overlay(
     img = np.clip(np.asarray(pixels, dtype=np.float32), 0, 1)
     if m.inverted:
         img = 1.0 - img
-    small = cv2.resize(img, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA) if scale < 1 else img
+    small = (
+        cv2.resize(img, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+        if scale < 1
+        else img
+    )
     canvas = cv2.cvtColor((small * 255).astype(np.uint8), cv2.COLOR_GRAY2BGR)
     font, fs, th = cv2.FONT_HERSHEY_SIMPLEX, 0.4, 1
     for axis in m.axes.values():
@@ -83,7 +87,7 @@ def draw_overlay(
 
 
 # --------------------------------------------------------------------------- comparison report
-def _pyplot():  # noqa: ANN202
+def _pyplot():
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -92,7 +96,7 @@ def _pyplot():  # noqa: ANN202
     return plt
 
 
-def bland_altman_png(pairs, segment: str, unit: str, path: Path) -> None:  # noqa: ANN001
+def bland_altman_png(pairs, segment: str, unit: str, path: Path) -> None:
     """Bland-Altman plot of one segment pooled over fingers.
 
     Parameters
@@ -124,11 +128,13 @@ def bland_altman_png(pairs, segment: str, unit: str, path: Path) -> None:  # noq
     plt.close(fig)
 
 
-def error_boxplot_png(errors, unit: str, path: Path) -> None:  # noqa: ANN001
+def error_boxplot_png(errors, unit: str, path: Path) -> None:
     """Box plot of the landmark error by landmark type."""
     plt = _pyplot()
     col = f"error_{unit}"
-    order = [lm for lm in ("MCP", "PIP", "DIP", "IP", "TUFT", "TIP", "CMC") if lm in set(errors.landmark)]
+    order = [
+        lm for lm in ("MCP", "PIP", "DIP", "IP", "TUFT", "TIP", "CMC") if lm in set(errors.landmark)
+    ]
     data = [errors.loc[errors.landmark == lm, col].dropna().to_numpy() for lm in order]
     fig, ax = plt.subplots(figsize=(6, 4), dpi=110)
     if order:
@@ -142,7 +148,7 @@ def error_boxplot_png(errors, unit: str, path: Path) -> None:  # noqa: ANN001
     plt.close(fig)
 
 
-def summary_markdown(summary, agreement, *, n_images: int, notes: list[str]) -> str:  # noqa: ANN001
+def summary_markdown(summary, agreement, *, n_images: int, notes: list[str]) -> str:
     """``summary.md``: the headline figures of a comparison."""
     lines = ["# xrayjoints comparison", "", f"Images compared: {n_images}", ""]
     if not summary.empty:
@@ -154,17 +160,22 @@ def summary_markdown(summary, agreement, *, n_images: int, notes: list[str]) -> 
             lines += [
                 "## Landmarks",
                 "",
-                f"- matched {int(p.n)}, missing (manual only) {int(p.missing)}, extra (detected only) {int(p.extra)}",
+                f"- matched {int(p.n)}, missing (manual only) {int(p.missing)}, "
+                f"extra (detected only) {int(p.extra)}",
                 f"- error: mean {p[f'mean_{u}']:.2f} {u}, median {p[f'median_{u}']:.2f} {u}, "
                 f"95th percentile {p[f'p95_{u}']:.2f} {u}",
             ]
             if mm:
                 lines.append(
-                    f"- within 2 / 2.5 / 3 / 4 / 10 mm: {100 * p.sdr_2mm:.1f} / {100 * p.sdr_2_5mm:.1f} / "
-                    f"{100 * p.sdr_3mm:.1f} / {100 * p.sdr_4mm:.1f} / {100 * p.sdr_10mm:.1f} %"
+                    f"- within 2 / 2.5 / 3 / 4 / 10 mm: {100 * p.sdr_2mm:.1f} / "
+                    f"{100 * p.sdr_2_5mm:.1f} / {100 * p.sdr_3mm:.1f} / {100 * p.sdr_4mm:.1f} / {100 * p.sdr_10mm:.1f} %"
                 )
-            lines += ["", f"| landmark | n | missing | mean ({u}) | median ({u}) | p95 ({u}) |" + (" ≤2 mm |" if mm else ""),
-                      "|---|---|---|---|---|---|" + ("---|" if mm else "")]  # fmt: skip
+            lines += [
+                "",
+                f"| landmark | n | missing | mean ({u}) | median ({u}) | p95 ({u}) |"
+                + (" ≤2 mm |" if mm else ""),
+                "|---|---|---|---|---|---|" + ("---|" if mm else ""),
+            ]
             for r in summary[(summary.finger == "all") & (summary.landmark != "all")].itertuples():
                 row = (
                     f"| {r.landmark} | {r.n} | {r.missing} | {getattr(r, f'mean_{u}'):.2f} | "
@@ -175,13 +186,17 @@ def summary_markdown(summary, agreement, *, n_images: int, notes: list[str]) -> 
                 lines.append(row)
             lines.append("")
     if agreement is not None and not agreement.empty:
-        lines += ["## Segment lengths (pooled over fingers)", "",
-                  "| segment | n | bias | 95 % limits | MAE | ICC(2,1) [95 % CI] | r | unit |",
-                  "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+        lines += [
+            "## Segment lengths (pooled over fingers)",
+            "",
+            "| segment | n | bias | 95 % limits | MAE | ICC(2,1) [95 % CI] | r | unit |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
         for r in agreement[agreement.finger == "all"].itertuples():
             lines.append(
                 f"| {r.segment} | {r.n} | {r.bias:+.2f} | {r.loa_low:+.2f} to {r.loa_high:+.2f} | "
-                f"{r.mae:.2f} | {r.icc:.3f} [{r.icc_low:.3f}, {r.icc_high:.3f}] | {r.pearson_r:.3f} | {r.unit} |"
+                f"{r.mae:.2f} | {r.icc:.3f} [{r.icc_low:.3f}, {r.icc_high:.3f}] | "
+                f"{r.pearson_r:.3f} | {r.unit} |"
             )
         lines.append("")
     if notes:
