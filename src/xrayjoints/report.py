@@ -168,7 +168,8 @@ def summary_markdown(summary, agreement, *, n_images: int, notes: list[str]) -> 
             if mm:
                 lines.append(
                     f"- within 2 / 2.5 / 3 / 4 / 10 mm: {100 * p.sdr_2mm:.1f} / "
-                    f"{100 * p.sdr_2_5mm:.1f} / {100 * p.sdr_3mm:.1f} / {100 * p.sdr_4mm:.1f} / {100 * p.sdr_10mm:.1f} %"
+                    f"{100 * p.sdr_2_5mm:.1f} / {100 * p.sdr_3mm:.1f} / "
+                    f"{100 * p.sdr_4mm:.1f} / {100 * p.sdr_10mm:.1f} %"
                 )
             lines += [
                 "",
