@@ -260,38 +260,42 @@ def _best_set(cands: list[TipCandidate]) -> list[TipCandidate]:
 
 
 def _best_set_of(cands: list[TipCandidate], size: int) -> tuple[list[TipCandidate], float]:
-    """The set of up to `size` candidates that looks most like the tips of one hand.
-
-    Fingers of one hand have similar widths, are wide (the soft tissue of a
-    digit, not a bone or a film edge), lie apart from each other and point
-    roughly the same way (the thumb up to about 60 degrees off).
-    """
+    """The best set of `size` candidates and its score (all combinations, vectorised)."""
     from itertools import combinations
 
     if not cands:
         return [], -math.inf
     k = min(size, len(cands))
-    w_max = max(c.width for c in cands)
-    best, best_score = [], -math.inf
-    for combo in combinations(range(len(cands)), k):
-        group = [cands[i] for i in combo]
-        widths = np.array([c.width for c in group])
-        tips = np.array([c.tip for c in group])
-        gaps = [np.linalg.norm(tips[i] - tips[j]) for i in range(k) for j in range(i + 1, k)]
-        if gaps and min(gaps) < 0.7 * float(np.median(widths)):
-            continue
-        dirs = np.array([c.direction for c in group])
-        med = np.median(dirs, axis=0)
-        devs = np.array([_angle_between(d, med) for d in dirs])
-        score = (
-            sum(c.score for c in group)
-            + 3.0 * float(np.sum(widths / w_max))
-            - 8.0 * float(np.std(np.log(widths)))
-            - 0.08 * float(np.sum(np.clip(devs - 40.0, 0, None)))
-        )
-        if score > best_score:
-            best, best_score = group, score
-    return best, best_score
+    combos = np.array(list(combinations(range(len(cands)), k)), dtype=int)
+    widths = np.array([c.width for c in cands])
+    scores = np.array([c.score for c in cands])
+    tips = np.array([c.tip for c in cands])
+    dirs = np.array([c.direction for c in cands])
+    gap = np.hypot(*(tips[:, None, :] - tips[None, :, :]).transpose(2, 0, 1))
+    gap[np.arange(len(cands)), np.arange(len(cands))] = np.inf
+    w = widths[combos]  # (C, k)
+    ii, jj = np.triu_indices(k, 1)
+    if k > 1:
+        min_gap = gap[combos[:, ii], combos[:, jj]].min(axis=1)
+    else:
+        min_gap = np.full(len(combos), np.inf)
+    ok = min_gap >= 0.7 * np.median(w, axis=1)
+    d = dirs[combos]  # (C, k, 2)
+    med = np.median(d, axis=1, keepdims=True)
+    norms = np.linalg.norm(d, axis=2) * np.linalg.norm(med, axis=2) + 1e-12
+    cos = np.sum(d * med, axis=2) / norms
+    devs = np.degrees(np.arccos(np.clip(cos, -1, 1)))
+    total = (
+        scores[combos].sum(axis=1)
+        + 3.0 * (w / widths.max()).sum(axis=1)
+        - 8.0 * np.log(w).std(axis=1)
+        - 0.08 * np.clip(devs - 40.0, 0, None).sum(axis=1)
+    )
+    total = np.where(ok, total, -np.inf)
+    best = int(np.argmax(total))
+    if not np.isfinite(total[best]):
+        return [], -math.inf
+    return [cands[i] for i in combos[best]], float(total[best])
 
 
 def _non_overlapping(cands: list[TipCandidate], ref_w: float) -> list[TipCandidate]:
