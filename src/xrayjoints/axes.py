@@ -26,7 +26,7 @@ import pandas as pd
 from scipy import ndimage as ndi
 
 from .anatomy import FINGERS
-from .hand import HandMask
+from .hand import HandMask, border_band
 from .joints import BONE_SEARCH, bone_centre
 
 __all__ = ["DigitAxis", "TipCandidate", "find_tips", "identify_fingers", "track_axis"]
@@ -50,6 +50,8 @@ class TipCandidate:
         The branch, from the tip inwards.
     score : float
         How finger-like the candidate is.
+    cut : bool
+        The digit runs off the image: its tip is not in the picture.
     """
 
     tip: np.ndarray
@@ -58,6 +60,7 @@ class TipCandidate:
     length: float
     path: np.ndarray
     score: float = 0.0
+    cut: bool = False
 
 
 @dataclass
@@ -120,6 +123,7 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
     h, w = mask.shape
     degrees = sk.degrees
     work = cv2.GaussianBlur(hm.work, (0, 0), 2.0)
+    band = border_band(mask.shape)
     ground = float(np.percentile(work, 5))
     cands: list[TipCandidate] = []
     centre = np.array(ndi.center_of_mass(mask))
@@ -137,8 +141,10 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
             options.append(path[::-1])
         for p in options:
             tip = p[0]
-            if min(tip[0], tip[1], h - 1 - tip[0], w - 1 - tip[1]) < 3:
-                continue  # the forearm or a cut finger leaves through the border
+            # a digit that leaves through the image border (a cut finger) is kept as a
+            # placeholder, so that its neighbours are named right; the forearm is too wide
+            # and points the other way, and the finger set rejects it
+            to_border = min(tip[0], tip[1], h - 1 - tip[0], w - 1 - tip[1])
             length = float(np.sum(np.hypot(*np.diff(p, axis=0).T))) if len(p) > 1 else 0.0
             vals = dist[np.round(p[:, 0]).astype(int), np.round(p[:, 1]).astype(int)]
             k = max(2, len(p))
@@ -151,6 +157,9 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
             if norm < 1e-6:
                 continue
             direction = span / norm
+            # a digit cut by the border: its mask goes on, past the skeleton's end, into
+            # the band along the border (a fingertip's mask stops at the skin first)
+            cut = to_border < 1.2 * width and _runs_off(mask, tip, -direction, band)
             outward = tip - centre
             pointing = float(np.dot(-direction, outward) / (np.hypot(*outward) + 1e-9))
             # a fingertip ends in the dark background; a digit's mask that merely stops
@@ -158,12 +167,29 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
             inside = _sample(work, tip + 0.5 * width * direction)
             beyond = _sample(work, tip - 0.9 * width * direction)
             tipness = (inside - beyond) / max(inside - ground, 1e-3)
-            if tipness < 0.15:
+            if cut:
+                tipness = 0.5  # nothing to see beyond the border
+            elif tipness < 0.15:
                 continue
             score = min(length / width, 2.5) + 2.0 * pointing + 2.0 * min(tipness, 1.0)
-            cands.append(TipCandidate(tip, direction, width, length, p, score))
+            cands.append(TipCandidate(tip, direction, width, length, p, score, cut=cut))
     cands.sort(key=lambda c: -c.score)
     return cands
+
+
+def _runs_off(mask: np.ndarray, start: np.ndarray, step: np.ndarray, band: int) -> bool:
+    """Whether walking from `start` along `step` stays in `mask` up to the border band."""
+    h, w = mask.shape
+    p = np.asarray(start, float)
+    u = np.asarray(step, float) / (np.linalg.norm(step) + 1e-12)
+    for _ in range(2 * max(h, w)):
+        r, c = round(p[0]), round(p[1])
+        if r < band + 1 or c < band + 1 or r > h - band - 2 or c > w - band - 2:
+            return True
+        if not mask[r, c]:
+            return False
+        p = p + u
+    return False
 
 
 def _sample(img: np.ndarray, rc: np.ndarray) -> float:

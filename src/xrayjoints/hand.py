@@ -21,7 +21,7 @@ import numpy as np
 import numpy.typing as npt
 from skimage.filters import threshold_otsu
 
-__all__ = ["HandMask", "digit_mask", "to_work"]
+__all__ = ["HandMask", "border_band", "digit_mask", "to_work"]
 
 #: Long side of the working image, pixels.
 WORK_LONG_SIDE = 512
@@ -70,6 +70,11 @@ def to_work(
     return img, scale
 
 
+def border_band(shape: tuple[int, ...]) -> int:
+    """Width of the band along the image border that the digits' mask leaves empty."""
+    return max(2, round(0.015 * max(shape)))
+
+
 def digit_mask(pixels: npt.NDArray[np.floating], *, long_side: int = WORK_LONG_SIDE) -> HandMask:
     """Mask of the digits, found by their width, at working resolution.
 
@@ -111,10 +116,21 @@ def digit_mask(pixels: npt.NDArray[np.floating], *, long_side: int = WORK_LONG_S
     mask = cv2.morphologyEx(
         mask, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
     )
-    # fill holes (the dark joint spaces inside a digit's outline): background
-    # components that do not reach the image border
+    # a film or collimation edge that runs along the image border would join every digit
+    # that touches the border into one frame: clear a thin band along the border
+    band = border_band(mask.shape)
+    mask[:band] = 0
+    mask[-band:] = 0
+    mask[:, :band] = 0
+    mask[:, -band:] = 0
+    # fill holes (the dark joint spaces inside a digit's outline): small background
+    # components that do not reach the image border (a bright film frame round the
+    # whole image must not turn the background into a "hole")
     inv = (1 - mask).astype(np.uint8)
-    _, lab = cv2.connectedComponents(inv, connectivity=4)
+    _n_lab, lab, stats, _ = cv2.connectedComponentsWithStats(inv, connectivity=4)
     border = np.unique(np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]]))
-    mask[~np.isin(lab, border) & (inv > 0)] = 1
+    small = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] < 0.02 * mask.size)
+    holes = np.setdiff1d(small, border)
+    if len(holes):
+        mask[np.isin(lab, holes)] = 1
     return HandMask(scale, work, tophat, mask.astype(bool), threshold)

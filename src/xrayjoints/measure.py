@@ -166,7 +166,8 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
     if len(fingers) < 5 or quality < 5 * 5.0:
         # perhaps a negative (inverted) radiograph: the hand dark on a bright ground
         hm_i, fingers_i, side_i, conf_i = _find_fingers(1.0 - pixels, params)
-        if sum(c.score for c in fingers_i.values()) > 1.3 * quality and len(fingers_i) >= 3:
+        quality_i = sum(c.score for c in fingers_i.values())
+        if quality_i > 1.5 * quality and len(fingers_i) >= 4 and quality_i >= 4 * 5.0:
             pixels = 1.0 - pixels
             hm, fingers, side, conf = hm_i, fingers_i, side_i, conf_i
             result.inverted = True
@@ -201,6 +202,15 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
             result.issues.append(Issue("warning", "finger-missing", f"the {finger} was not found"))
             continue
         cand = fingers[finger]
+        if cand.cut:
+            result.issues.append(
+                Issue(
+                    "warning",
+                    "finger-cut",
+                    f"the {finger} runs off the image: its TIP is not in the picture and its "
+                    "joints are measured with doubt",
+                )
+            )
         others = [u for f, u in unit.items() if f != finger] or [unit[finger]]
         typical = float(np.median(others)) * expected[finger]
         width = float(np.clip(cand.width / hm.scale, 0.8 * typical, 1.3 * typical))
@@ -218,6 +228,10 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
         result.axes[finger] = DigitAxis(finger, pts, width, tip_index, conf)
         for code, message in found.warnings:
             result.issues.append(Issue("warning", code, message))
+        if cand.cut:  # the "skin" found is the image border: no TIP, and a TUFT only clear of it
+            found.positions.pop("TIP", None)
+            if found.positions.get("TUFT", 0.0) < arc[min(tip_index, len(arc) - 1)]:
+                found.positions.pop("TUFT", None)
         for name in (*JOINTS[finger], "TUFT", "TIP"):
             if name not in found.positions:
                 continue

@@ -38,7 +38,7 @@ PRESETS = ("easy", "realistic", "hard")
 FORMATS = ("png16", "png8", "tiff16", "jpg", "dicom", "dicom-mono1")
 
 # attenuation coefficients per mm of path (relative units)
-_MU_SOFT = 0.018
+_MU_SOFT = 0.032
 _MU_CORTEX = 0.11
 _MU_MEDULLA = 0.035
 
