@@ -64,6 +64,12 @@ class Profile:
     values: np.ndarray
     points: np.ndarray
 
+    def tangent_at(self, s: float) -> np.ndarray:
+        """Unit vector along the axis (distal to proximal) at arc length `s`."""
+        i = int(np.clip(np.searchsorted(self.s, s), 1, len(self.s) - 1))
+        t = self.points[min(i + 1, len(self.s) - 1)] - self.points[max(i - 2, 0)]
+        return t / (np.linalg.norm(t) + 1e-12)
+
     def point_at(self, s: float) -> np.ndarray:
         """(row, col) on the axis at arc length `s` (linear interpolation)."""
         return np.array(
@@ -420,3 +426,48 @@ def centre_on_bone(
         return p
     off = float(np.clip(np.mean(centres), -0.25 * width, 0.25 * width))
     return p + off * normal
+
+
+def refine_along(
+    pixels: npt.NDArray[np.floating],
+    point: np.ndarray,
+    tangent: np.ndarray,
+    width: float,
+    *,
+    reach: float = 0.12,
+) -> np.ndarray:
+    """Slide a joint point along the axis to the gap's minimum on a narrow central profile.
+
+    The band-averaged profile places a curved joint line (the metacarpal head's
+    dome) proximal to its centre on the axis; a profile only a few pixels wide
+    through the bone's middle finds the gap where the axis crosses it.
+
+    Parameters
+    ----------
+    point : ndarray, shape (2,)
+        (row, col) of the joint, centred on the bone.
+    tangent : ndarray, shape (2,)
+        Unit vector along the axis.
+    width : float
+        Digit width, pixels.
+    reach : float
+        Search half-length, in digit widths.
+
+    Returns
+    -------
+    ndarray, shape (2,)
+        The refined (row, col).
+    """
+    t = np.asarray(tangent, float) / (np.linalg.norm(tangent) + 1e-12)
+    normal = np.array([-t[1], t[0]])
+    n = max(9, int(2 * reach * width) + 1)
+    offs = np.linspace(-reach * width, reach * width, n)
+    acc = np.zeros(n)
+    for k in np.linspace(-0.03 * width, 0.03 * width, 3):
+        q = point[None, :] + offs[:, None] * t[None, :] + k * normal[None, :]
+        acc += ndi.map_coordinates(pixels, [q[:, 0], q[:, 1]], order=1, mode="nearest")
+    v = ndi.gaussian_filter1d(acc / 3, max(0.5, 0.01 * width / (offs[1] - offs[0])))
+    i = int(np.argmin(v))
+    if i == 0 or i == n - 1:
+        return np.asarray(point, float)  # no minimum inside the window: keep it
+    return np.asarray(point, float) + _parabola_min(v, offs, i) * t

@@ -20,7 +20,7 @@ from .axes import DigitAxis, find_tips, identify_fingers, track_axis
 from .errors import NoHandFoundError
 from .hand import digit_mask
 from .io import Radiograph
-from .joints import centre_on_bone, locate_landmarks, sample_profile
+from .joints import centre_on_bone, locate_landmarks, refine_along, sample_profile
 
 __all__ = [
     "LANDMARK_COLUMNS",
@@ -244,7 +244,10 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
                 )
                 continue
             if name in JOINTS[finger]:
-                r, col = centre_on_bone(pixels, profile, found.positions[name], width)
+                centred = centre_on_bone(pixels, profile, found.positions[name], width)
+                r, col = refine_along(
+                    pixels, centred, profile.tangent_at(found.positions[name]), width
+                )
             else:
                 r, col = profile.point_at(found.positions[name])
             result.landmarks.append(Landmark(finger, name, float(col), float(r), float(c)))
