@@ -148,6 +148,11 @@ def error_boxplot_png(errors, unit: str, path: Path) -> None:
     plt.close(fig)
 
 
+def _f(value: float, digits: int = 2) -> str:
+    """A number for a Markdown table; a dash where there is none."""
+    return "–" if value != value else f"{value:.{digits}f}"
+
+
 def summary_markdown(summary, agreement, *, n_images: int, notes: list[str]) -> str:
     """``summary.md``: the headline figures of a comparison."""
     lines = ["# xrayjoints comparison", "", f"Images compared: {n_images}", ""]
@@ -179,11 +184,11 @@ def summary_markdown(summary, agreement, *, n_images: int, notes: list[str]) -> 
             ]
             for r in summary[(summary.finger == "all") & (summary.landmark != "all")].itertuples():
                 row = (
-                    f"| {r.landmark} | {r.n} | {r.missing} | {getattr(r, f'mean_{u}'):.2f} | "
-                    f"{getattr(r, f'median_{u}'):.2f} | {getattr(r, f'p95_{u}'):.2f} |"
+                    f"| {r.landmark} | {r.n} | {r.missing} | {_f(getattr(r, f'mean_{u}'))} | "
+                    f"{_f(getattr(r, f'median_{u}'))} | {_f(getattr(r, f'p95_{u}'))} |"
                 )
                 if mm:
-                    row += f" {100 * r.sdr_2mm:.1f} % |"
+                    row += f" {_f(100 * r.sdr_2mm, 1)} % |"
                 lines.append(row)
             lines.append("")
     if agreement is not None and not agreement.empty:
