@@ -214,7 +214,7 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
         others = [u for f, u in unit.items() if f != finger] or [unit[finger]]
         typical = float(np.median(others)) * expected[finger]
         width = float(np.clip(cand.width / hm.scale, 0.8 * typical, 1.3 * typical))
-        reach = (5.0 if finger == "thumb" else 7.0) * width
+        reach = (6.5 if finger == "thumb" else 9.0) * width
         tracked = (2.8 if finger == "thumb" else 4.6) * width
         pts, tip_index = track_axis(
             pixels, cand.tip / hm.scale, cand.direction, width, length=reach, tracked=tracked
