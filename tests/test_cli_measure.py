@@ -146,3 +146,13 @@ def test_demo(tmp_path, capsys):
     pooled = summary[(summary.finger == "all") & (summary.landmark == "all")].iloc[0]
     assert pooled.median_mm < 1.5
     assert (out / "stats.csv").is_file()
+
+
+def test_dask_scheduler_gives_the_same_tables(phantoms, tmp_path, capsys):
+    pytest.importorskip("dask.bag")
+    a, b = tmp_path / "a", tmp_path / "b"
+    base = [str(phantoms / "images"), "-q", "--no-overlays", "--workers", "2"]
+    assert main(["measure", *base, "-o", str(a)]) == 0
+    assert main(["measure", *base, "-o", str(b), "--scheduler", "dask"]) == 0
+    for name in ("landmarks.csv", "lengths.csv", "issues.csv"):
+        pd.testing.assert_frame_equal(pd.read_csv(a / name), pd.read_csv(b / name))

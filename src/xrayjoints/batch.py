@@ -392,6 +392,7 @@ def run_batch(
     extra_issues: list[dict[str, str]] | None = None,
     run_info: dict[str, Any] | None = None,
     worker: Callable[..., ImageRecord] | None = None,
+    scheduler: str = "pool",
 ) -> BatchSummary:
     """Measure `items` into `outdir`; see the module docstring for the guarantees.
 
@@ -420,6 +421,11 @@ def run_batch(
     worker : callable, optional
         The per-image function, :func:`process_image` by default (tests put a
         crashing or hanging one here).
+    scheduler : {"pool", "dask"}
+        ``pool``: a local process pool (per-image timeout, crash isolation).
+        ``dask``: the same function mapped over a Dask bag, chunk by chunk, on
+        Dask's default scheduler or the ``dask.distributed`` client in use
+        (for archives beyond one machine; no per-image timeout).
 
     Returns
     -------
@@ -452,7 +458,8 @@ def run_batch(
         bar = _progress(len(todo), progress)
         last_write = time.monotonic()
         try:
-            for rec in _execute(
+            execute = _execute_dask if scheduler == "dask" else _execute
+            for rec in execute(
                 todo, spacing_of, params, overlay_dir, workers, timeout, worker or process_image
             ):
                 atomic_write_text(
@@ -526,6 +533,36 @@ def _progress(total: int, enabled: bool) -> Any:
         dynamic_ncols=True,
         desc="measure",
     )
+
+
+def _dask_one(
+    job: tuple[ImageItem, float | None], params: Any, overlay_dir: str | None, func: Any
+) -> ImageRecord:
+    item, spacing_mm = job
+    return func(item, spacing_mm=spacing_mm, params=params, overlay_dir=overlay_dir)
+
+
+def _execute_dask(
+    todo: list[ImageItem],
+    spacing_of: Any,
+    params: Any,
+    overlay_dir: str | None,
+    workers: int | None,
+    timeout: float,
+    func: Callable[..., ImageRecord],
+) -> Iterator[ImageRecord]:
+    """Yield records, a chunk at a time, from a Dask bag mapped over the items."""
+    try:
+        import dask.bag as db
+    except ImportError:
+        raise InputError("--scheduler dask needs Dask: pip install 'xrayjoints[dask]'") from None
+    n = workers or os.cpu_count() or 1
+    chunk = max(16, 8 * n)
+    for start in range(0, len(todo), chunk):
+        jobs = [(item, spacing_of(item)) for item in todo[start : start + chunk]]
+        bag = db.from_sequence(jobs, npartitions=min(len(jobs), n))
+        kwargs = {"num_workers": n} if workers else {}
+        yield from bag.map(_dask_one, params, overlay_dir, func).compute(**kwargs)
 
 
 def _warm_up() -> None:

@@ -183,6 +183,12 @@ def _add_measure(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--timeout", type=_positive_float, default=120.0, help="seconds per image (default 120)"
     )
+    p.add_argument(
+        "--scheduler",
+        choices=["pool", "dask"],
+        default="pool",
+        help="pool: local processes (default); dask: a Dask bag (needs xrayjoints[dask])",
+    )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_run_measure)
 
@@ -208,6 +214,7 @@ def _run_measure(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         extra_issues=problems,
         run_info={"command": ["xrayjoints", *sys.argv[1:]]},
+        scheduler=args.scheduler,
     )
     print(
         f"measured {summary.n_measured} of {summary.n_images} images "
