@@ -192,6 +192,14 @@ def _runs_off(mask: np.ndarray, start: np.ndarray, step: np.ndarray, band: int) 
     return False
 
 
+def _line_direction(points: np.ndarray, previous: np.ndarray) -> np.ndarray:
+    """Unit direction of the line fitted to `points` (first principal axis), along `previous`."""
+    centred = points - points.mean(axis=0)
+    _, _, vt = np.linalg.svd(centred, full_matrices=False)
+    d = vt[0]
+    return d if float(np.dot(d, previous)) >= 0 else -d
+
+
 def _sample(img: np.ndarray, rc: np.ndarray) -> float:
     r = float(np.clip(rc[0], 0, img.shape[0] - 1))
     c = float(np.clip(rc[1], 0, img.shape[1] - 1))
@@ -396,8 +404,7 @@ def track_axis(
             break
         if i >= n_tracked:
             if i == n_tracked and len(pts) > 10:  # straight on, along the last stretch
-                back = pts[-1] - pts[max(0, len(pts) - 1 - int(1.0 * width / step))]
-                d = back / (np.linalg.norm(back) + 1e-12)
+                d = _line_direction(np.array(pts[-max(3, int(1.0 * width / step)) :]), d)
                 q = p + step * d
             p = q
             pts.append(p.copy())
@@ -414,7 +421,8 @@ def track_axis(
             base = np.linspace(prof[0], prof[-1], len(prof))
             wgt = np.where(np.abs(offsets) <= 0.35 * width, np.clip(prof - base, 0, None), 0) ** 2
             shift = float(np.sum(wgt * offsets) / wgt.sum()) if wgt.sum() > 1e-12 else 0.0
-        q = q + 0.5 * shift * normal
+        # at most a small sideways step: a neighbouring bone's edge must not capture the track
+        q = q + float(np.clip(0.5 * shift, -0.12 * width, 0.12 * width)) * normal
         move = q - p
         nm = float(np.hypot(*move))
         if nm > 1e-9:
