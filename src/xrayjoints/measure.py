@@ -215,7 +215,7 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
         typical = float(np.median(others)) * expected[finger]
         width = float(np.clip(cand.width / hm.scale, 0.8 * typical, 1.3 * typical))
         reach = (6.5 if finger == "thumb" else 9.0) * width
-        tracked = (2.8 if finger == "thumb" else 4.6) * width
+        tracked = (3.5 if finger == "thumb" else 5.3) * width
         pts, tip_index = track_axis(
             pixels, cand.tip / hm.scale, cand.direction, width, length=reach, tracked=tracked
         )
