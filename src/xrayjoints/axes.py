@@ -421,7 +421,7 @@ def track_axis(
             base = np.linspace(prof[0], prof[-1], len(prof))
             wgt = np.where(np.abs(offsets) <= 0.35 * width, np.clip(prof - base, 0, None), 0) ** 2
             shift = float(np.sum(wgt * offsets) / wgt.sum()) if wgt.sum() > 1e-12 else 0.0
-        # a small sideways step only (a slope of 0.2): a neighbouring bone must not capture the track
+        # only a small sideways step (slope 0.2): a neighbouring bone must not capture the track
         q = q + float(np.clip(0.5 * shift, -0.2 * step, 0.2 * step)) * normal
         move = q - p
         nm = float(np.hypot(*move))
