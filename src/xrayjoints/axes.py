@@ -52,6 +52,8 @@ class TipCandidate:
         How finger-like the candidate is.
     cut : bool
         The digit runs off the image: its tip is not in the picture.
+    tip_width : float
+        Width near the tip (where touching digits are still apart), working px.
     """
 
     tip: np.ndarray
@@ -61,6 +63,7 @@ class TipCandidate:
     path: np.ndarray
     score: float = 0.0
     cut: bool = False
+    tip_width: float = 0.0
 
 
 @dataclass
@@ -150,9 +153,14 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
             k = max(2, len(p))
             core = vals[int(0.15 * k) : max(int(0.7 * k), int(0.15 * k) + 1)]
             width = 2.0 * float(np.median(core)) if len(core) else 0.0
-            if width < 3 or length < 0.8 * width:
+            # near the tip two touching digits are still apart: that width tells fingers
+            # from pairs of fingers merged in the mask
+            distal = vals[int(0.1 * k) : max(int(0.4 * k), int(0.1 * k) + 1)]
+            tip_width = 2.0 * float(np.median(distal)) if len(distal) else width
+            own = min(width, tip_width)  # a digit's own width, even when merged with another
+            if own < 3 or length < 0.8 * own:
                 continue
-            span = p[min(len(p) - 1, max(2, int(1.5 * width)))] - tip
+            span = p[min(len(p) - 1, max(2, int(1.5 * own)))] - tip
             norm = float(np.hypot(*span))
             if norm < 1e-6:
                 continue
@@ -171,8 +179,10 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
                 tipness = 0.5  # nothing to see beyond the border
             elif tipness < 0.15:
                 continue
-            score = min(length / width, 2.5) + 2.0 * pointing + 2.0 * min(tipness, 1.0)
-            cands.append(TipCandidate(tip, direction, width, length, p, score, cut=cut))
+            score = min(length / own, 2.5) + 2.0 * pointing + 2.0 * min(tipness, 1.0)
+            cands.append(
+                TipCandidate(tip, direction, width, length, p, score, cut=cut, tip_width=tip_width)
+            )
     cands.sort(key=lambda c: -c.score)
     return cands
 
@@ -301,7 +311,7 @@ def _best_set_of(cands: list[TipCandidate], size: int) -> tuple[list[TipCandidat
         return [], -math.inf
     k = min(size, len(cands))
     combos = np.array(list(combinations(range(len(cands)), k)), dtype=int)
-    widths = np.array([c.width for c in cands])
+    widths = np.array([c.tip_width or c.width for c in cands])
     scores = np.array([c.score for c in cands])
     tips = np.array([c.tip for c in cands])
     dirs = np.array([c.direction for c in cands])
