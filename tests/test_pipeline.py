@@ -213,12 +213,27 @@ def test_real_images_reach_the_recorded_level(real_data):
     base = real_data / "dha"
     manual = pd.read_csv(base / "landmarks.csv")
     spacing = read_spacing_table(base / "spacing.csv")
-    parts = [
-        measure(load_radiograph(base / "images" / k)).landmarks_table(k)
-        for k in sorted(manual.image.unique())
-    ]
+    keys = sorted(manual.image.unique())
+    parts = [measure(load_radiograph(base / "images" / k)).landmarks_table(k) for k in keys]
     err, presence = landmark_errors(pd.concat(parts), manual[manual.landmark != "CMC"], spacing)
     n_manual = presence.in_manual.sum()
     assert len(err) / n_manual >= 0.95
-    assert (err.error_mm <= 2).sum() / n_manual >= 0.55
-    assert err.error_mm.median() <= 1.4
+    assert (err.error_mm <= 2).sum() / n_manual >= 0.70
+    assert err.error_mm.median() <= 1.25
+
+
+def test_real_rsna_reaches_the_recorded_level(real_data):
+    """RSNA films (borders, markers, rotation): share within 3 % of the finger's length."""
+    from xrayjoints.io import load_radiograph
+
+    base = real_data / "rsna"
+    manual = pd.read_csv(base / "landmarks.csv")
+    keys = sorted(manual.image.unique())
+    parts = [measure(load_radiograph(base / "images" / k)).landmarks_table(k) for k in keys]
+    err, presence = landmark_errors(pd.concat(parts), manual[manual.landmark != "CMC"])
+    piv = manual.pivot_table(index=["image", "finger"], columns="landmark", values=["x", "y"])
+    length = np.hypot(piv["x"]["MCP"] - piv["x"]["TUFT"], piv["y"]["MCP"] - piv["y"]["TUFT"])
+    pct = 100 * err.error_px / err.set_index(["image", "finger"]).index.map(length).to_numpy()
+    n_manual = presence.in_manual.sum()
+    assert len(err) / n_manual >= 0.98
+    assert (pct <= 3).sum() / n_manual >= 0.58
