@@ -157,10 +157,9 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
             # from pairs of fingers merged in the mask
             distal = vals[int(0.1 * k) : max(int(0.4 * k), int(0.1 * k) + 1)]
             tip_width = 2.0 * float(np.median(distal)) if len(distal) else width
-            own = min(width, tip_width)  # a digit's own width, even when merged with another
-            if own < 3 or length < 0.8 * own:
+            if width < 3 or length < 0.8 * width:
                 continue
-            span = p[min(len(p) - 1, max(2, int(1.5 * own)))] - tip
+            span = p[min(len(p) - 1, max(2, int(1.5 * width)))] - tip
             norm = float(np.hypot(*span))
             if norm < 1e-6:
                 continue
@@ -179,7 +178,7 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
                 tipness = 0.5  # nothing to see beyond the border
             elif tipness < 0.15:
                 continue
-            score = min(length / own, 2.5) + 2.0 * pointing + 2.0 * min(tipness, 1.0)
+            score = min(length / width, 2.5) + 2.0 * pointing + 2.0 * min(tipness, 1.0)
             cands.append(
                 TipCandidate(tip, direction, width, length, p, score, cut=cut, tip_width=tip_width)
             )
