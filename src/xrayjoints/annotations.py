@@ -244,8 +244,22 @@ def read_annotations(
     return ann
 
 
+def _corner_point(key: str, parsed: tuple[str, str], x: float, y: float) -> dict[str, object]:
+    """A landmarks row from a point of a tool whose origin is the image's top-left corner."""
+    return {
+        "image": key,
+        "side": "",
+        "finger": parsed[0],
+        "landmark": parsed[1],
+        "x": float(x) - 0.5,
+        "y": float(y) - 0.5,
+    }
+
+
 def _read_csv(path: Path, mapping: dict[str, tuple[str, str]] | None) -> Annotations:
-    df = pd.read_csv(path, dtype={"image": str})
+    from .io import read_csv_table
+
+    df = read_csv_table(path)
     missing = [c for c in ("image", "finger", "landmark", "x", "y") if c not in df.columns]
     if missing:
         raise InputError(f"missing column(s) {', '.join(missing)} for a landmarks table")
@@ -312,16 +326,7 @@ def _read_labelme_files(
                 unknown[str(shape.get("label", ""))] += 1
                 continue
             x, y = shape["points"][0]
-            rows.append(
-                {
-                    "image": key,
-                    "side": "",
-                    "finger": parsed[0],
-                    "landmark": parsed[1],
-                    "x": float(x) - 0.5,
-                    "y": float(y) - 0.5,
-                }
-            )
+            rows.append(_corner_point(key, parsed, x, y))
     return Annotations(_table(rows), unknown, sizes)
 
 
@@ -350,16 +355,7 @@ def _read_coco(data: dict, mapping: dict[str, tuple[str, str]] | None) -> Annota
             if parsed is None:
                 unknown[name] += 1
                 continue
-            rows.append(
-                {
-                    "image": key,
-                    "side": "",
-                    "finger": parsed[0],
-                    "landmark": parsed[1],
-                    "x": float(x) - 0.5,
-                    "y": float(y) - 0.5,
-                }
-            )
+            rows.append(_corner_point(key, parsed, x, y))
     return Annotations(_table(rows), unknown, sizes)
 
 
@@ -378,16 +374,7 @@ def _read_cvat(path: Path, mapping: dict[str, tuple[str, str]] | None) -> Annota
                 continue
             first = pts.get("points", "").split(";")[0]
             x, y = (float(v) for v in first.split(","))
-            rows.append(
-                {
-                    "image": key,
-                    "side": "",
-                    "finger": parsed[0],
-                    "landmark": parsed[1],
-                    "x": x - 0.5,
-                    "y": y - 0.5,
-                }
-            )
+            rows.append(_corner_point(key, parsed, x, y))
     return Annotations(_table(rows), unknown, sizes)
 
 

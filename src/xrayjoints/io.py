@@ -29,6 +29,7 @@ __all__ = [
     "MAX_PIXELS",
     "Radiograph",
     "load_radiograph",
+    "read_csv_table",
     "read_spacing_table",
     "sniff_format",
 ]
@@ -457,6 +458,17 @@ def _warn_anisotropic(pair: tuple[float, float]) -> None:
 
 
 # --------------------------------------------------------------------------- spacing table
+def read_csv_table(path: str | os.PathLike[str]) -> pd.DataFrame:
+    """Read a user's CSV table (image keys as text), or raise one clear :class:`InputError`."""
+    p = Path(path)
+    if not p.is_file():
+        raise InputError("no such file", code="missing-file", path=str(p))
+    try:
+        return pd.read_csv(p, dtype={"image": str})
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise InputError(f"not a readable CSV table ({_short(exc)})", path=str(p)) from None
+
+
 def read_spacing_table(path: str | os.PathLike[str]) -> dict[str, float]:
     """Read ``spacing.csv`` (``image, spacing_mm``) into a dict keyed by image.
 
@@ -469,12 +481,7 @@ def read_spacing_table(path: str | os.PathLike[str]) -> dict[str, float]:
         If the file is missing, lacks the columns, or a spacing is not positive.
     """
     p = Path(path)
-    if not p.is_file():
-        raise InputError("no such file", code="missing-file", path=str(p))
-    try:
-        df = pd.read_csv(p, dtype={"image": str})
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise InputError(f"not a readable CSV table ({_short(exc)})", path=str(p)) from None
+    df = read_csv_table(p)
     for col in ("image", "spacing_mm"):
         if col not in df.columns:
             raise InputError(f"missing column {col!r} (need image, spacing_mm)", path=str(p))

@@ -88,13 +88,10 @@ def read_lengths(path: str | Path) -> pd.DataFrame:
         non-numeric, zero or negative lengths or unknown finger names; the
         message names the file, the line and the column.
     """
+    from .io import read_csv_table
+
     path = Path(path)
-    if not path.is_file():
-        raise InputError("no such file", code="missing-file", path=str(path))
-    try:
-        df = pd.read_csv(path, dtype={"image": str})
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise InputError(f"not a readable CSV table ({exc})", path=str(path)) from None
+    df = read_csv_table(path)
     try:
         return tidy_lengths(df)
     except InputError as exc:
