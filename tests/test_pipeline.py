@@ -14,7 +14,8 @@ from xrayjoints.errors import NoHandFoundError
 from xrayjoints.hand import digit_mask, to_work
 from xrayjoints.io import Radiograph
 from xrayjoints.joints import Profile, bone_centre, locate_landmarks, sample_profile
-from xrayjoints.measure import MeasureParams, lengths_from_landmarks, measure
+from xrayjoints.measure import MeasureParams, measure
+from xrayjoints.stats import lengths_from_landmarks
 from xrayjoints.synth import make_phantom
 
 # phantoms at a coarse spacing keep the suite fast

@@ -17,12 +17,11 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
 import numpy.typing as npt
-import pandas as pd
 from scipy import ndimage as ndi
 
 from .anatomy import FINGERS
@@ -89,7 +88,6 @@ class DigitAxis:
     width: float
     tip_index: int = 0
     confidence: float = 1.0
-    notes: list[str] = field(default_factory=list)
 
 
 def find_tips(hm: HandMask) -> list[TipCandidate]:
@@ -341,14 +339,6 @@ def _best_set_of(cands: list[TipCandidate], size: int) -> tuple[list[TipCandidat
     return [cands[i] for i in combos[best]], float(total[best])
 
 
-def _non_overlapping(cands: list[TipCandidate], ref_w: float) -> list[TipCandidate]:
-    kept: list[TipCandidate] = []
-    for c in cands:
-        if all(np.linalg.norm(c.tip - k.tip) > 0.8 * ref_w for k in kept):
-            kept.append(c)
-    return kept
-
-
 def _bilinear(img: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
     return ndi.map_coordinates(img, [rows, cols], order=1, mode="nearest")
 
@@ -362,8 +352,7 @@ def track_axis(
     length: float,
     tracked: float | None = None,
     distal_margin: float = 0.9,
-    return_bone_width: bool = False,
-) -> tuple[np.ndarray, int] | tuple[np.ndarray, int, float | None]:
+) -> tuple[np.ndarray, int]:
     """Follow a digit's bones from the fingertip towards the palm.
 
     Parameters
@@ -392,9 +381,6 @@ def track_axis(
         sample per 0.05 finger widths.
     tip_index : int
         Index of `tip` in `points`.
-    bone_width : float or None
-        With `return_bone_width`: median width of the middle and proximal
-        phalanges between their cortical edges (None when not seen).
     """
     h, w = pixels.shape
     step = max(1.0, 0.06 * width)
@@ -404,7 +390,6 @@ def track_axis(
     d = np.asarray(direction, float) / (np.linalg.norm(direction) + 1e-12)
     p = np.asarray(tip, float).copy()
     pts = [p.copy()]
-    spans: list[float] = []
     n_steps = int(length / step)
     n_tracked = int((length if tracked is None else tracked) / step)
     for i in range(n_steps):
@@ -423,9 +408,7 @@ def track_axis(
         rr = q[0] + offsets[None, :] * normal[0] + along[:, None] * d[0]
         cc = q[1] + offsets[None, :] * normal[1] + along[:, None] * d[1]
         prof = _bilinear(pixels, rr.ravel(), cc.ravel()).reshape(3, -1).mean(axis=0)
-        shift, span = bone_centre(prof, offsets, width, with_span=True)
-        if span is not None and 0.8 * width <= i * step <= 3.0 * width:
-            spans.append(span)
+        shift = bone_centre(prof, offsets, width)
         if shift is None:  # no clear bone edges (the pulp, a joint): centre of brightness
             base = np.linspace(prof[0], prof[-1], len(prof))
             wgt = np.where(np.abs(offsets) <= 0.35 * width, np.clip(prof - base, 0, None), 0) ** 2
@@ -453,22 +436,4 @@ def track_axis(
     # smooth along the arc (keeps the ends fixed in place)
     sigma = max(1.0, 0.25 * width / step)
     sm = np.column_stack([ndi.gaussian_filter1d(full[:, k], sigma, mode="nearest") for k in (0, 1)])
-    if return_bone_width:
-        return sm, len(ext), (float(np.median(spans)) if len(spans) >= 5 else None)
     return sm, len(ext)
-
-
-def tips_table(cands: list[TipCandidate]) -> pd.DataFrame:
-    """Candidates as a table (for debugging and the overlay)."""
-    return pd.DataFrame(
-        [
-            {
-                "row": c.tip[0],
-                "col": c.tip[1],
-                "width": c.width,
-                "length": c.length,
-                "score": c.score,
-            }
-            for c in cands
-        ]
-    )

@@ -344,7 +344,8 @@ def _load_parts(parts_dir: Path) -> dict[str, ImageRecord]:
 def _tables(
     records: dict[str, ImageRecord], extra_issues: list[dict[str, str]]
 ) -> dict[str, pd.DataFrame]:
-    from .measure import LANDMARK_COLUMNS, LENGTH_COLUMNS
+    from .measure import LANDMARK_COLUMNS
+    from .stats import LENGTH_COLUMNS
 
     keys = sorted(records)
     lm = [r for k in keys for r in records[k].landmarks]

@@ -346,9 +346,8 @@ def _run_compare(args: argparse.Namespace) -> int:
     from . import compare
     from .annotations import read_annotations, read_mapping, rescale_to_images
     from .io import read_spacing_table, spacing_for
-    from .measure import lengths_from_landmarks
     from .report import bland_altman_png, error_boxplot_png, summary_markdown
-    from .stats import read_lengths
+    from .stats import lengths_from_landmarks, read_lengths
 
     mapping = read_mapping(args.map) if args.map else None
     notes: list[str] = []
@@ -485,7 +484,7 @@ def _add_lengths(sub: argparse._SubParsersAction) -> None:
 def _run_lengths(args: argparse.Namespace) -> int:
     from .annotations import read_annotations, read_mapping
     from .io import read_spacing_table, spacing_for
-    from .measure import lengths_from_landmarks
+    from .stats import lengths_from_landmarks
 
     mapping = read_mapping(args.map) if args.map else None
     ann = read_annotations(args.landmarks, mapping=mapping)

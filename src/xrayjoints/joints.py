@@ -373,14 +373,13 @@ def bone_centre(
     left = offs < -0.04 * width
     right = offs > 0.04 * width
     if not left.any() or not right.any():
-        return (None, None) if with_span else None
+        return None
     il = int(np.argmax(np.where(left, g, -np.inf)))
     ir = int(np.argmin(np.where(right, g, np.inf)))
     span = offs[ir] - offs[il]
     if 0.2 * width <= span <= 0.85 * width and g[il] > 0 and g[ir] < 0:
-        lo, hi = _peak(g, offs, il), _peak(-g, offs, ir)
-        return (0.5 * (lo + hi), hi - lo) if with_span else 0.5 * (lo + hi)
-    return (None, None) if with_span else None
+        return 0.5 * (_peak(g, offs, il) + _peak(-g, offs, ir))
+    return None
 
 
 def _peak(g: np.ndarray, offs: np.ndarray, i: int) -> float:

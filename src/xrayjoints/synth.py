@@ -485,7 +485,7 @@ def truth_lengths(landmarks: pd.DataFrame, spacing_mm: float | None) -> pd.DataF
     pandas.DataFrame
         ``image, side, finger, segment, length_px, length_mm, relative``.
     """
-    from .measure import lengths_from_landmarks
+    from .stats import lengths_from_landmarks
 
     return lengths_from_landmarks(landmarks, spacing_mm)
 
