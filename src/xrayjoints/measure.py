@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 
 from .anatomy import DIGIT_WIDTH_MM, FINGERS, JOINTS
-from .axes import DigitAxis, find_tips, identify_fingers, track_axis
+from .axes import DigitAxis, TipCandidate, find_tips, identify_fingers, track_axis
 from .errors import NoHandFoundError
 from .hand import digit_mask
 from .io import Radiograph
@@ -212,48 +212,60 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
         others = [u for f, u in unit.items() if f != finger] or [unit[finger]]
         typical = float(np.median(others)) * expected[finger]
         width = float(np.clip(cand.width / hm.scale, 0.8 * typical, 1.3 * typical))
-        reach = (6.5 if finger == "thumb" else 9.0) * width
-        tracked = (3.5 if finger == "thumb" else 5.3) * width
-        pts, tip_index = track_axis(
-            pixels, cand.tip / hm.scale, cand.direction, width, length=reach, tracked=tracked
-        )
-        step = max(0.5, 0.01 * width)
-        profile = sample_profile(pixels, pts, band=params.band * width, step=step)
-        # the skeleton's tip in profile samples
-        arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
-        tip_sample = round(arc[min(tip_index, len(arc) - 1)] / step)
-        found = locate_landmarks(profile, finger, width, tip_index=tip_sample)
-        result.axes[finger] = DigitAxis(finger, pts, width, tip_index, conf)
-        for code, message in found.warnings:
-            result.issues.append(Issue("warning", code, message))
-        if cand.cut:  # the "skin" found is the image border: no TIP, and a TUFT only clear of it
-            found.positions.pop("TIP", None)
-            if found.positions.get("TUFT", 0.0) < arc[min(tip_index, len(arc) - 1)]:
-                found.positions.pop("TUFT", None)
-        for name in (*JOINTS[finger], "TUFT", "TIP"):
-            if name not in found.positions:
-                continue
-            c = found.confidence.get(name, 0.5) * (0.5 + 0.5 * min(conf, 1.0))
-            if c < params.min_confidence:
-                result.issues.append(
-                    Issue(
-                        "warning", "low-confidence", f"the {finger}'s {name} was dropped ({c:.2f})"
-                    )
-                )
-                continue
-            if name in JOINTS[finger]:
-                centred = centre_on_bone(pixels, profile, found.positions[name], width)
-                r, col = refine_along(
-                    pixels, centred, profile.tangent_at(found.positions[name]), width
-                )
-            else:
-                r, col = profile.point_at(found.positions[name])
-            result.landmarks.append(Landmark(finger, name, float(col), float(r), float(c)))
-        missing = [j for j in JOINTS[finger] if j not in found.positions]
-        if missing and not any(code == "joints-not-found" for code, _ in found.warnings):
-            result.issues.append(
-                Issue(
-                    "warning", "landmark-missing", f"the {finger}'s {', '.join(missing)} not found"
-                )
-            )
+        axis, marks, issues = _measure_digit(pixels, finger, cand, hm.scale, width, conf, params)
+        result.axes[finger] = axis
+        result.landmarks += marks
+        result.issues += issues
     return result
+
+
+def _measure_digit(
+    pixels: np.ndarray,
+    finger: str,
+    cand: TipCandidate,
+    scale: float,
+    width: float,
+    conf: float,
+    params: MeasureParams,
+) -> tuple[DigitAxis, list[Landmark], list[Issue]]:
+    """Axis, landmarks and doubts of one digit, at full resolution."""
+    issues: list[Issue] = []
+    landmarks: list[Landmark] = []
+    reach = (6.5 if finger == "thumb" else 9.0) * width
+    tracked = (3.5 if finger == "thumb" else 5.3) * width
+    pts, tip_index = track_axis(
+        pixels, cand.tip / scale, cand.direction, width, length=reach, tracked=tracked
+    )
+    step = max(0.5, 0.01 * width)
+    profile = sample_profile(pixels, pts, band=params.band * width, step=step)
+    # the skeleton's tip, as arc length and in profile samples
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+    s_tip = float(arc[min(tip_index, len(arc) - 1)])
+    found = locate_landmarks(profile, finger, width, tip_index=round(s_tip / step))
+    issues += [Issue("warning", code, message) for code, message in found.warnings]
+    if cand.cut:  # the "skin" found is the image border: no TIP, and a TUFT only clear of it
+        found.positions.pop("TIP", None)
+        if found.positions.get("TUFT", 0.0) < s_tip:
+            found.positions.pop("TUFT", None)
+    for name in (*JOINTS[finger], "TUFT", "TIP"):
+        if name not in found.positions:
+            continue
+        c = found.confidence.get(name, 0.5) * (0.5 + 0.5 * min(conf, 1.0))
+        if c < params.min_confidence:
+            issues.append(
+                Issue("warning", "low-confidence", f"the {finger}'s {name} was dropped ({c:.2f})")
+            )
+            continue
+        at = found.positions[name]
+        if name in JOINTS[finger]:
+            centred = centre_on_bone(pixels, profile, at, width)
+            r, col = refine_along(pixels, centred, profile.tangent_at(at), width)
+        else:
+            r, col = profile.point_at(at)
+        landmarks.append(Landmark(finger, name, float(col), float(r), float(c)))
+    missing = [j for j in JOINTS[finger] if j not in found.positions]
+    if missing and not any(code == "joints-not-found" for code, _ in found.warnings):
+        issues.append(
+            Issue("warning", "landmark-missing", f"the {finger}'s {', '.join(missing)} not found")
+        )
+    return DigitAxis(finger, pts, width, tip_index, conf), landmarks, issues
