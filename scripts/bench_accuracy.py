@@ -11,7 +11,8 @@ Phantoms (realistic and hard) are drawn with seeds that the development did
 not use (``--seed``, default 7000). Real sets: DHA in the benchmark's mm (its
 ``spacing.csv``), RSNA in pixels and in % of the finger's manual MCP->TUFT
 length. The annotations' fingertip points are bone tips, so they are scored
-against ``TUFT``. CMC is not detected and not scored.
+against ``TUFT``. CMC (optional in SCHEMA) has its own row and is left out of ``all``;
+``all+CMC`` includes it.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from xrayjoints.measure import measure
 from xrayjoints.synth import make_phantom
 
 SCORED = ("MCP", "PIP", "DIP", "IP", "TUFT", "TIP")
+OPTIONAL = ("CMC",)  # reported on its own row and in "all+CMC"
 
 
 def _measure_table(images: dict[str, object]) -> pd.DataFrame:
@@ -57,9 +59,14 @@ def _report(
 ) -> pd.DataFrame:
     rows = []
     marks = [m for m in SCORED if m in set(presence.landmark)]
-    for lm in [*marks, "all"]:
-        p = presence[presence.in_manual & presence.landmark.isin(marks if lm == "all" else [lm])]
-        e = err[err.landmark.isin(marks if lm == "all" else [lm])]
+    extra = [m for m in OPTIONAL if m in set(presence.landmark)]
+    groups = {m: [m] for m in [*marks, *extra]}
+    groups["all"] = marks
+    if extra:
+        groups["all+CMC"] = marks + extra
+    for lm, sel in groups.items():
+        p = presence[presence.in_manual & presence.landmark.isin(sel)]
+        e = err[err.landmark.isin(sel)]
         row = {"set": name, "landmark": lm, "n_manual": len(p), "detected": len(e) / max(len(p), 1)}
         col = "error_mm" if mm else "error_px"
         v = e[col].to_numpy(float)
@@ -103,7 +110,7 @@ def bench_real(root: Path) -> list[pd.DataFrame]:
         t0 = time.perf_counter()
         det = _measure_table(images)
         dt = time.perf_counter() - t0
-        err, presence = landmark_errors(det, manual[manual.landmark != "CMC"], spacing)
+        err, presence = landmark_errors(det, manual, spacing)
         rel = _finger_length(manual)
         rep = _report(name, err, presence, mm=bool(spacing), rel=rel)
         print(f"\n== {name}: {len(images)} images, {dt / len(images):.2f} s/image ==")
@@ -126,7 +133,7 @@ def bench_phantoms(n: int, seed: int) -> list[pd.DataFrame]:
             spacing[key] = ph.spacing_mm
         manual = pd.concat(truth, ignore_index=True)
         det = _measure_table(images)
-        err, presence = landmark_errors(det, manual[manual.landmark != "CMC"], spacing)
+        err, presence = landmark_errors(det, manual, spacing)
         rep = _report(f"phantom-{preset}", err, presence, mm=True, rel=None)
         print(f"\n== phantoms, {preset}: {n} images (seeds {seed}..{seed + n - 1}) ==")
         print(rep.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
