@@ -401,4 +401,6 @@ def test_compare_on_real_data(real_data, tmp_path, capsys):
     assert main(["compare", str(out), str(base / "landmarks.csv"), "-o", str(cmp)]) == 0
     s = pd.read_csv(cmp / "landmark_summary.csv").set_index(["finger", "landmark"])
     assert s.loc[("all", "DIP"), "median_mm"] < 1.5
-    assert s.loc[("all", "CMC"), "missing"] == 25  # CMC is not detected: counted as missing
+    # CMC is the roughest landmark: found on most digits, within a few mm
+    assert s.loc[("all", "CMC"), "missing"] <= 5
+    assert s.loc[("all", "CMC"), "median_mm"] < 5.0

@@ -13,7 +13,14 @@ from xrayjoints.compare import landmark_errors
 from xrayjoints.errors import NoHandFoundError
 from xrayjoints.hand import digit_mask, to_work
 from xrayjoints.io import Radiograph
-from xrayjoints.joints import Profile, bone_centre, locate_landmarks, sample_profile
+from xrayjoints.joints import (
+    Profile,
+    _mc_ratio,
+    bone_centre,
+    locate_cmc,
+    locate_landmarks,
+    sample_profile,
+)
 from xrayjoints.measure import MeasureParams, measure
 from xrayjoints.stats import lengths_from_landmarks
 from xrayjoints.synth import make_phantom
@@ -35,7 +42,7 @@ def measured(phantom):
 def _errors_mm(m, ph):
     det = m.landmarks_table("a")
     truth = ph.landmarks.assign(image="a")
-    err, presence = landmark_errors(det, truth[truth.landmark != "CMC"], {"a": ph.spacing_mm})
+    err, presence = landmark_errors(det, truth, {"a": ph.spacing_mm})
     return err, presence
 
 
@@ -108,6 +115,28 @@ class TestJoints:
         assert "DIP" not in found.positions
         assert any(code == "joints-not-found" for code, _ in found.warnings)
 
+    @pytest.mark.parametrize("kind", ["dip", "fall"])
+    def test_cmc_at_the_metacarpal_base(self, kind):
+        """The base meets a carpal (a dip) or ends in soft tissue (a fall)."""
+        j1, width = 200.0, 100.0
+        base = _mc_ratio("index") * j1
+        s = np.arange(0, 1.6 * base, 1.0)
+        v = np.full(len(s), 0.6)
+        if kind == "dip":
+            v -= 0.25 * np.exp(-0.5 * ((s - base) / 2.0) ** 2)
+        else:
+            v = np.where(s > base, 0.3, 0.6)
+        prof = Profile(s, v, np.column_stack([s, np.zeros(len(s))]))
+        at, conf = locate_cmc(prof, "index", width, j1)
+        # within 5 % of a digit's width (a narrow dip's distal flank is a fall too)
+        assert at == pytest.approx(base, abs=0.05 * width)
+        assert 0 < conf <= 0.5
+
+    def test_no_cmc_on_a_flat_profile(self):
+        s = np.arange(0, 600, 1.0)
+        prof = Profile(s, np.full(len(s), 0.5), np.column_stack([s, np.zeros(len(s))]))
+        assert locate_cmc(prof, "ring", 100.0, 200.0) is None
+
     def test_sample_profile_band_average(self):
         img = np.zeros((21, 50))
         img[10, :] = 1.0  # a thin line: averaged over 5 lines across it
@@ -126,6 +155,13 @@ class TestMeasure:
         assert err.error_mm.median() < 1.0
         assert (err.error_mm <= 2.0).mean() >= 0.85
         assert measured.side == "left"
+
+    def test_cmc_found_on_a_phantom(self, measured, phantom):
+        err, _ = _errors_mm(measured, phantom)
+        cmc = err[err.landmark == "CMC"]
+        assert len(cmc) >= 4
+        assert cmc.error_mm.median() < 2.0
+        assert all(lm.confidence <= 0.5 for lm in measured.landmarks if lm.name == "CMC")
 
     def test_lengths_table(self, measured):
         lengths = measured.lengths_table("a")

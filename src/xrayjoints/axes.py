@@ -352,6 +352,7 @@ def track_axis(
     length: float,
     tracked: float | None = None,
     distal_margin: float = 0.9,
+    step_widths: float = 0.06,
 ) -> tuple[np.ndarray, int]:
     """Follow a digit's bones from the fingertip towards the palm.
 
@@ -373,6 +374,8 @@ def track_axis(
         drawn to the neighbouring metacarpals). Default: all of `length`.
     distal_margin : float, optional
         The axis starts this many finger widths distal to `tip`.
+    step_widths : float, optional
+        Tracking step, in finger widths.
 
     Returns
     -------
@@ -383,7 +386,7 @@ def track_axis(
         Index of `tip` in `points`.
     """
     h, w = pixels.shape
-    step = max(1.0, 0.06 * width)
+    step = max(1.0, step_widths * width)
     along = np.array([-step, 0.0, step])
     half = BONE_SEARCH * width
     offsets = np.linspace(-half, half, 41)

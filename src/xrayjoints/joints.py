@@ -350,13 +350,13 @@ def _resolve_growth_plates(
 BONE_SEARCH = 0.4
 
 
-def bone_centre(
-    prof: np.ndarray, offs: np.ndarray, width: float, *, with_span: bool = False
-) -> float | tuple[float, float] | tuple[None, None] | None:
+def bone_centre(prof: np.ndarray, offs: np.ndarray, width: float) -> float | None:
     """Offset of the bone's middle on a profile across a digit, or None.
 
     The bone's two cortical edges are the strongest rise left of the axis and
     the strongest fall right of it; the middle lies halfway between them.
+    `offs` must be increasing (this runs at every step of the tracker, so it
+    is written for speed).
 
     Examples
     --------
@@ -366,16 +366,18 @@ def bone_centre(
     2.0
     """
     p = np.asarray(prof, dtype=float)
-    sm = p.copy()
+    sm = np.empty_like(p)
     sm[1:-1] = 0.25 * p[:-2] + 0.5 * p[1:-1] + 0.25 * p[2:]
     sm[0], sm[-1] = 0.75 * p[0] + 0.25 * p[1], 0.75 * p[-1] + 0.25 * p[-2]
-    g = np.gradient(sm)
-    left = offs < -0.04 * width
-    right = offs > 0.04 * width
-    if not left.any() or not right.any():
+    g = np.empty_like(sm)
+    g[1:-1] = 0.5 * (sm[2:] - sm[:-2])
+    g[0], g[-1] = sm[1] - sm[0], sm[-1] - sm[-2]
+    n_left = int(np.searchsorted(offs, -0.04 * width))  # offs < -0.04 w
+    n_right = int(np.searchsorted(offs, 0.04 * width, side="right"))  # offs > 0.04 w
+    if n_left == 0 or n_right >= len(offs):
         return None
-    il = int(np.argmax(np.where(left, g, -np.inf)))
-    ir = int(np.argmin(np.where(right, g, np.inf)))
+    il = int(np.argmax(g[:n_left]))
+    ir = n_right + int(np.argmin(g[n_right:]))
     span = offs[ir] - offs[il]
     if 0.2 * width <= span <= 0.85 * width and g[il] > 0 and g[ir] < 0:
         return 0.5 * (_peak(g, offs, il) + _peak(-g, offs, ir))
@@ -470,3 +472,71 @@ def refine_along(
     if i == 0 or i == n - 1:
         return np.asarray(point, float)  # no minimum inside the window: keep it
     return np.asarray(point, float) + _parabola_min(v, offs, i) * t
+
+
+def _mc_ratio(finger: str) -> float:
+    """Metacarpal over proximal-phalanx length (adult means of anatomy.BONE_LENGTHS_MM)."""
+    from .anatomy import BONE_LENGTHS_MM
+
+    table = BONE_LENGTHS_MM[finger]
+    return table["MC"][0] / table["P1"][0]
+
+
+def locate_cmc(
+    profile: Profile, finger: str, width: float, j1: float
+) -> tuple[float, float] | None:
+    """The base of the metacarpal (CMC) on a profile that starts at the MCP.
+
+    The metacarpal is about ``MC/P1`` (anatomy) times as long as the
+    proximal phalanx. Its base either meets a carpal bone in a joint space
+    (a dip, often blurred by the overlapping carpus) or ends in soft tissue
+    (a fall). Among both kinds of candidate the strongest near that expected
+    length is taken. This landmark is rougher than the others (see the
+    README's figures): its confidence is capped at 0.5.
+
+    Parameters
+    ----------
+    profile : Profile
+        Along the metacarpal, from the MCP (arc length 0) proximally.
+    finger : str
+    width : float
+        Digit width, pixels.
+    j1 : float
+        MCP to PIP (thumb: MCP to IP) distance, pixels.
+
+    Returns
+    -------
+    (s, confidence) or None
+        Arc length of the CMC on `profile` and a confidence, or None when
+        nothing is seen near the expected place.
+    """
+    s, raw = profile.s, profile.values
+    n = len(s)
+    if n < 10 or j1 <= 0:
+        return None
+    ds = float(s[1] - s[0])
+    expected = _mc_ratio(finger) * j1
+    v = ndi.gaussian_filter1d(raw, max(0.5, 0.01 * width / ds))
+    win = max(1, round(0.1 * width / ds))
+    dips = ndi.grey_closing(v, size=2 * win + 1) - v
+    falls = -np.gradient(ndi.gaussian_filter1d(raw, max(0.7, 0.03 * width / ds))) * win
+    noise = float(np.median(np.abs(np.diff(raw)))) * 1.5 + 1e-6
+    contrast = float(np.percentile(v, 90) - np.percentile(v, 10)) + 1e-6
+    contrast = max(contrast, 10 * noise)
+    best, best_score, best_is_dip = None, 0.0, False
+    # falls: the local slope times the dip window, a drop on the dips' scale
+    for signal, weight, is_dip in ((dips, 1.0, True), (falls, 1.0, False)):
+        for i in range(1, n - 1):
+            if not (0.6 * expected <= s[i] <= 1.4 * expected):
+                continue
+            peak = signal[i] >= signal[i - 1] and signal[i] > signal[i + 1]
+            if peak and signal[i] > 2.5 * noise:
+                prior = math.exp(-0.5 * ((s[i] - expected) / (0.15 * expected)) ** 2)
+                score = weight * float(signal[i] / contrast) * prior
+                if score > best_score:
+                    best, best_score, best_is_dip = i, score, is_dip
+    if best is None:
+        return None
+    confidence = float(np.clip(0.5 * (1 - math.exp(-best_score / 0.1)), 0.01, 0.5))
+    at = _parabola_min(v, s, best) if best_is_dip else float(s[best])
+    return at, confidence

@@ -19,7 +19,15 @@ from .axes import DigitAxis, TipCandidate, find_tips, identify_fingers, track_ax
 from .errors import NoHandFoundError
 from .hand import digit_mask
 from .io import Radiograph
-from .joints import centre_on_bone, locate_landmarks, refine_along, sample_profile
+from .joints import (
+    Profile,
+    _mc_ratio,
+    centre_on_bone,
+    locate_cmc,
+    locate_landmarks,
+    refine_along,
+    sample_profile,
+)
 from .stats import LENGTH_COLUMNS, lengths_from_landmarks
 
 __all__ = [
@@ -263,9 +271,45 @@ def _measure_digit(
         else:
             r, col = profile.point_at(at)
         landmarks.append(Landmark(finger, name, float(col), float(r), float(c)))
+    cmc = _find_cmc(pixels, profile, found.positions, landmarks, finger, width)
+    if cmc is not None:
+        landmarks.append(cmc)
     missing = [j for j in JOINTS[finger] if j not in found.positions]
     if missing and not any(code == "joints-not-found" for code, _ in found.warnings):
         issues.append(
             Issue("warning", "landmark-missing", f"the {finger}'s {', '.join(missing)} not found")
         )
     return DigitAxis(finger, pts, width, tip_index, conf), landmarks, issues
+
+
+def _find_cmc(
+    pixels: np.ndarray,
+    profile: Profile,
+    positions: dict[str, float],
+    landmarks: list[Landmark],
+    finger: str,
+    width: float,
+) -> Landmark | None:
+    """Follow the metacarpal from the MCP and find its base (the optional landmark CMC)."""
+    nxt = "IP" if finger == "thumb" else "PIP"
+    mcp = next((lm for lm in landmarks if lm.name == "MCP"), None)
+    if mcp is None or nxt not in positions or "MCP" not in positions:
+        return None
+    j1 = positions["MCP"] - positions[nxt]
+    if j1 <= 0:
+        return None
+    start = np.array([mcp.y, mcp.x])
+    direction = profile.tangent_at(positions["MCP"])
+    length = 1.6 * _mc_ratio(finger) * j1
+    pts, _ = track_axis(
+        pixels, start, direction, width, length=length, distal_margin=0.0, step_widths=0.12
+    )
+    if len(pts) < 10:
+        return None
+    along = sample_profile(pixels, pts, band=0.1 * width, step=max(0.5, 0.01 * width))
+    found = locate_cmc(along, finger, width, j1)
+    if found is None:
+        return None
+    at, confidence = found
+    r, col = centre_on_bone(pixels, along, at, width)
+    return Landmark(finger, "CMC", float(col), float(r), confidence * mcp.confidence)
