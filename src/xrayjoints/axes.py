@@ -390,41 +390,51 @@ def track_axis(
     along = np.array([-step, 0.0, step])
     half = BONE_SEARCH * width
     offsets = np.linspace(-half, half, 41)
-    d = np.asarray(direction, float) / (np.linalg.norm(direction) + 1e-12)
-    p = np.asarray(tip, float).copy()
-    pts = [p.copy()]
+    # the loop runs in plain floats: it is the hot path of a measurement
+    d0 = np.asarray(direction, float)
+    d0 = d0 / (float(np.hypot(*d0)) + 1e-12)
+    dr, dc = float(d0[0]), float(d0[1])
+    pr, pc = float(tip[0]), float(tip[1])
+    pts = [(pr, pc)]
+    grid_o = np.broadcast_to(offsets, (3, len(offsets)))
+    grid_a = np.broadcast_to(along[:, None], (3, len(offsets)))
+    core = np.abs(offsets) <= 0.35 * width
     n_steps = int(length / step)
     n_tracked = int((length if tracked is None else tracked) / step)
     for i in range(n_steps):
-        q = p + step * d
-        if not (0 <= q[0] <= h - 1 and 0 <= q[1] <= w - 1):
+        qr, qc = pr + step * dr, pc + step * dc
+        if not (0 <= qr <= h - 1 and 0 <= qc <= w - 1):
             break
         if i >= n_tracked:
             if i == n_tracked and len(pts) > 10:  # straight on, along the last stretch
-                d = _line_direction(np.array(pts[-max(3, int(1.0 * width / step)) :]), d)
-                q = p + step * d
-            p = q
-            pts.append(p.copy())
+                last = np.array(pts[-max(3, int(1.0 * width / step)) :])
+                dr, dc = (float(v) for v in _line_direction(last, np.array([dr, dc])))
+                qr, qc = pr + step * dr, pc + step * dc
+            pr, pc = qr, qc
+            pts.append((pr, pc))
             continue
-        normal = np.array([-d[1], d[0]])
+        nr, nc = -dc, dr
         # three parallel profiles across the axis, averaged, in one interpolation call
-        rr = q[0] + offsets[None, :] * normal[0] + along[:, None] * d[0]
-        cc = q[1] + offsets[None, :] * normal[1] + along[:, None] * d[1]
+        rr = qr + grid_o * nr + grid_a * dr
+        cc = qc + grid_o * nc + grid_a * dc
         prof = _bilinear(pixels, rr.ravel(), cc.ravel()).reshape(3, -1).mean(axis=0)
         shift = bone_centre(prof, offsets, width)
         if shift is None:  # no clear bone edges (the pulp, a joint): centre of brightness
             base = np.linspace(prof[0], prof[-1], len(prof))
-            wgt = np.where(np.abs(offsets) <= 0.35 * width, np.clip(prof - base, 0, None), 0) ** 2
-            shift = float(np.sum(wgt * offsets) / wgt.sum()) if wgt.sum() > 1e-12 else 0.0
+            wgt = np.where(core, np.clip(prof - base, 0, None), 0) ** 2
+            total = float(wgt.sum())
+            shift = float(np.dot(wgt, offsets)) / total if total > 1e-12 else 0.0
         # only a small sideways step (slope 0.2): a neighbouring bone must not capture the track
-        q = q + float(np.clip(0.5 * shift, -0.2 * step, 0.2 * step)) * normal
-        move = q - p
-        nm = float(np.hypot(*move))
+        side = min(max(0.5 * shift, -0.2 * step), 0.2 * step)
+        qr, qc = qr + side * nr, qc + side * nc
+        mr, mc = qr - pr, qc - pc
+        nm = math.hypot(mr, mc)
         if nm > 1e-9:
-            d = 0.85 * d + 0.15 * move / nm
-            d /= np.linalg.norm(d)
-        p = q
-        pts.append(p.copy())
+            dr, dc = 0.85 * dr + 0.15 * mr / nm, 0.85 * dc + 0.15 * mc / nm
+            norm = math.hypot(dr, dc)
+            dr, dc = dr / norm, dc / norm
+        pr, pc = qr, qc
+        pts.append((pr, pc))
     track = np.array(pts)
     # distal extension beyond the skeleton's tip, straight
     d0 = track[min(len(track) - 1, 8)] - track[0]
