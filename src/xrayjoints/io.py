@@ -9,10 +9,12 @@ pixel is decoded, so a decompression bomb costs nothing.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import os
 import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -294,7 +296,8 @@ def _load_raster(path: Path, fmt: str, max_pixels: int) -> Radiograph:
         pixels, depth = _to_float(arr, bits if bits in (8, 12, 16) and bits != 16 else None)
     else:
         data = np.fromfile(path, dtype=np.uint8)
-        arr = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
+        with _quiet_stderr():  # libpng/libjpeg print their own complaints about damaged files
+            arr = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
         if arr is None:
             raise ImageReadError(f"damaged {fmt.upper()} file: the decoder returned nothing")
         if arr.shape[:2] != (rows, cols):
@@ -306,6 +309,28 @@ def _load_raster(path: Path, fmt: str, max_pixels: int) -> Radiograph:
         pixels, depth = _to_float(arr)
     meta["bit_depth"] = depth
     return Radiograph(pixels.astype(np.float32, copy=False), spacing, None, meta)
+
+
+@contextlib.contextmanager
+def _quiet_stderr() -> Iterator[None]:
+    """Silence the C libraries' own messages on file descriptor 2 for a moment.
+
+    The decoders of damaged PNG and JPEG files print lines such as "libpng error:
+    bad adaptive filter value" straight to stderr; xrayjoints reports the file
+    in one line of its own instead.
+    """
+    try:
+        saved = os.dup(2)
+    except OSError:  # no stderr at all
+        yield
+        return
+    try:
+        with open(os.devnull, "wb") as null:
+            os.dup2(null.fileno(), 2)
+            yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
 
 
 def _tiff_spacing(page: Any) -> float | None:
