@@ -268,6 +268,8 @@ def _measure_digit(
         if name in JOINTS[finger]:
             centred = centre_on_bone(pixels, profile, at, width)
             r, col = refine_along(pixels, centred, profile.tangent_at(at), width)
+        elif name == "TUFT":  # the bone's tip, on the bone's own midline
+            r, col = centre_on_bone(pixels, profile, at, width)
         else:
             r, col = profile.point_at(at)
         landmarks.append(Landmark(finger, name, float(col), float(r), float(c)))
