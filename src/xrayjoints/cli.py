@@ -258,7 +258,6 @@ def _run_demo(args: argparse.Namespace) -> int:
     print("3/4 scoring against the truth", file=sys.stderr)
     detected = pd.read_csv(out / "measured" / "landmarks.csv")
     truth = pd.read_csv(data / "landmarks.csv")
-    truth = truth[truth.landmark != "CMC"]
     errors, presence = compare.landmark_errors(detected, truth, spacing)
     table = compare.landmark_summary(errors, presence)
     write_csv_atomic(errors, out / "scores" / "landmark_errors.csv")
