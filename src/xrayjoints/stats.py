@@ -277,7 +277,8 @@ def relative_lengths(long: pd.DataFrame, *, skip_incomplete: bool = False) -> pd
                 "give every segment of the finger, or pass --skip-incomplete"
             )
         total = float(sum(have[s] for s in need))
-        g = g.copy()
+        # the metacarpal (CMC->MCP) is not part of the finger: no relative value, as in lengths.csv
+        g = g[g["segment"] != "MC"].copy()
         g["total"] = total
         g["relative"] = g["length"] / total
         parts.append(g)
