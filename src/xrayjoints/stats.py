@@ -249,9 +249,8 @@ def relative_lengths(long: pd.DataFrame, *, skip_incomplete: bool = False) -> pd
     Returns
     -------
     pandas.DataFrame
-        The rows of `long` (the metacarpal's ``MC`` left out) with two more columns,
-        ``total`` (J) and
-        ``relative`` (J̃k).
+        The rows of `long` (the metacarpal's ``MC`` left out) with two more
+        columns, ``total`` (J) and ``relative`` (J̃k).
 
     Raises
     ------
