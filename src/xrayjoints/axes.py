@@ -278,9 +278,9 @@ def identify_fingers(
         names = FINGERS[1 : 1 + len(order)]
         confidence = min(1.0, abs(order[0].width / order[-1].width - 1) * 4)
     fingers = dict(zip(names, order, strict=False))
-    # side: fingers point "up" along -direction; the thumb on the right => left hand (PA)
-    up = -mean_dir  # (drow, dcol)
-    right = np.array([up[1], -up[0]])  # rotate so that up=(-1,0) gives right=(0,1)
+    # side: with the fingers pointing "up", `perp` points to the image's right
+    # (up = (-1, 0) gives (0, 1)); the thumb on the right => left hand (PA)
+    right = perp
     if "thumb" in fingers:
         lateral = fingers["thumb"].tip - tips.mean(axis=0)
     else:  # the index lies on the thumb's side

@@ -24,6 +24,7 @@ import tempfile
 import time
 import traceback
 from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import FIRST_COMPLETED, wait
 from concurrent.futures import TimeoutError as FutureTimeout
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -616,36 +617,27 @@ def _execute(
             for item in todo
         }
         pending = set(futures)
-        from concurrent.futures import FIRST_COMPLETED, wait
-
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for fut in done:
                 item = futures[fut]
                 try:
-                    yield fut.result()
+                    rec = fut.result()
                 except FutureTimeout:
-                    rec = ImageRecord(item.key, item.path, _sha256(item.path))
-                    rec.issues.append(
-                        _issue(
-                            item.key, "error", "timeout", f"took longer than {timeout:g} s; skipped"
-                        )
-                    )
-                    yield rec
+                    rec = _failed(item, "timeout", f"took longer than {timeout:g} s; skipped")
                 except ProcessExpired as exc:
-                    rec = ImageRecord(item.key, item.path, _sha256(item.path))
-                    rec.issues.append(
-                        _issue(
-                            item.key,
-                            "error",
-                            "worker-crashed",
-                            f"the worker measuring this image died (exit code {exc.exitcode})",
-                        )
+                    rec = _failed(
+                        item,
+                        "worker-crashed",
+                        f"the worker measuring this image died (exit code {exc.exitcode})",
                     )
-                    yield rec
                 except Exception as exc:  # pickling trouble and the like
-                    rec = ImageRecord(item.key, item.path, _sha256(item.path))
-                    rec.issues.append(
-                        _issue(item.key, "error", "internal-error", f"{type(exc).__name__}: {exc}")
-                    )
-                    yield rec
+                    rec = _failed(item, "internal-error", f"{type(exc).__name__}: {exc}")
+                yield rec
+
+
+def _failed(item: ImageItem, code: str, message: str) -> ImageRecord:
+    """The record of an image whose worker gave no result."""
+    rec = ImageRecord(item.key, item.path, _sha256(item.path))
+    rec.issues.append(_issue(item.key, "error", code, message))
+    return rec

@@ -16,6 +16,7 @@ from pathlib import Path
 import pandas as pd
 
 from . import __version__
+from .batch import atomic_write_csv, atomic_write_text
 from .errors import InputError, XrayJointsError
 
 __all__ = ["build_parser", "main"]
@@ -94,7 +95,7 @@ def _run_stats(args: argparse.Namespace) -> int:
     with pd.option_context("display.width", 140, "display.max_rows", 500):
         print(table.to_string(index=False, float_format=lambda v: f"{v:.4f}"))
     if args.output:
-        write_csv_atomic(table, Path(args.output))
+        atomic_write_csv(table, Path(args.output))
         print(f"wrote {args.output}", file=sys.stderr)
     return EXIT_OK
 
@@ -260,13 +261,13 @@ def _run_demo(args: argparse.Namespace) -> int:
     truth = pd.read_csv(data / "landmarks.csv")
     errors, presence = compare.landmark_errors(detected, truth, spacing)
     table = compare.landmark_summary(errors, presence)
-    write_csv_atomic(errors, out / "scores" / "landmark_errors.csv")
-    write_csv_atomic(table, out / "scores" / "landmark_summary.csv")
+    atomic_write_csv(errors, out / "scores" / "landmark_errors.csv")
+    atomic_write_csv(table, out / "scores" / "landmark_summary.csv")
     print("4/4 relative-length statistics", file=sys.stderr)
     long = stats.read_lengths(out / "measured" / "lengths.csv")
     rel = stats.relative_lengths(long, skip_incomplete=True)
     st = stats.summarize(rel)
-    write_csv_atomic(st, out / "stats.csv")
+    atomic_write_csv(st, out / "stats.csv")
     pooled = table[(table.finger == "all") & (table.landmark == "all")].iloc[0]
     print(f"\nxrayjoints demo: {summary.n_measured}/{summary.n_images} phantoms measured")
     print(
@@ -405,8 +406,8 @@ def _run_compare(args: argparse.Namespace) -> int:
     if manual_lm is not None:
         errors, presence = compare.landmark_errors(det_lm, manual_lm, man_spacing)
         summary = compare.landmark_summary(errors, presence)
-        write_csv_atomic(errors, out / "landmark_errors.csv")
-        write_csv_atomic(summary, out / "landmark_summary.csv")
+        atomic_write_csv(errors, out / "landmark_errors.csv")
+        atomic_write_csv(summary, out / "landmark_summary.csv")
         error_boxplot_png(errors, "mm" if all_mm else "px", out / "error_by_landmark.png")
 
     # segment lengths, in mm where every image has a spacing
@@ -427,7 +428,7 @@ def _run_compare(args: argparse.Namespace) -> int:
         ]
         unit = "mm" if all_mm else "px"
     agreement = compare.length_agreement(d_long, m_long, unit=unit)
-    write_csv_atomic(agreement, out / "length_agreement.csv")
+    atomic_write_csv(agreement, out / "length_agreement.csv")
     pairs = d_long.merge(
         m_long, on=["image", "finger", "segment"], suffixes=("_detected", "_manual")
     )
@@ -435,8 +436,6 @@ def _run_compare(args: argparse.Namespace) -> int:
         if len(g) >= 2:
             bland_altman_png(g, str(seg), unit, out / f"bland_altman_{seg}.png")
     text = summary_markdown(summary, agreement, n_images=len(keymap), notes=notes)
-    from .batch import atomic_write_text
-
     atomic_write_text(text, out / "summary.md")
     print(text)
     return EXIT_OK
@@ -497,21 +496,14 @@ def _run_lengths(args: argparse.Namespace) -> int:
         }
     lengths = lengths_from_landmarks(ann.landmarks, spacing)
     if args.output:
-        write_csv_atomic(lengths, Path(args.output))
+        atomic_write_csv(lengths, Path(args.output))
         print(f"wrote {len(lengths)} segment lengths to {args.output}", file=sys.stderr)
     else:
         print(lengths.to_csv(index=False), end="")
     return EXIT_OK
 
 
-# --------------------------------------------------------------------------- helpers
-def write_csv_atomic(table: pd.DataFrame, path: Path) -> None:
-    """Write a CSV through a temporary file and a rename, so it is never half written."""
-    from .batch import atomic_write_csv
-
-    atomic_write_csv(table, path)
-
-
+# --------------------------------------------------------------------------- registry
 _COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_measure,
     _add_demo,

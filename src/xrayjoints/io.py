@@ -225,7 +225,7 @@ def _to_float(arr: np.ndarray, bits: int | None = None) -> tuple[np.ndarray, int
     return arr, 32
 
 
-def _greyscale(arr: np.ndarray, *, bgr: bool) -> np.ndarray:
+def _greyscale(arr: np.ndarray) -> np.ndarray:
     if arr.ndim == 2:
         return arr
     if arr.ndim == 3 and arr.shape[2] == 1:
@@ -292,8 +292,8 @@ def _load_raster(path: Path, fmt: str, max_pixels: int) -> Radiograph:
         meta["photometric"] = photometric
         if arr.ndim == 3 and arr.shape[0] in (3, 4) and arr.shape[-1] not in (3, 4):
             arr = np.moveaxis(arr, 0, -1)
-        arr = _greyscale(arr, bgr=False)
-        pixels, depth = _to_float(arr, bits if bits in (8, 12, 16) and bits != 16 else None)
+        arr = _greyscale(arr)
+        pixels, depth = _to_float(arr, bits if bits in (8, 12) else None)
     else:
         data = np.fromfile(path, dtype=np.uint8)
         with _quiet_stderr():  # libpng/libjpeg print their own complaints about damaged files
@@ -302,9 +302,7 @@ def _load_raster(path: Path, fmt: str, max_pixels: int) -> Radiograph:
             raise ImageReadError(f"damaged {fmt.upper()} file: the decoder returned nothing")
         if arr.shape[:2] != (rows, cols):
             raise ImageReadError(f"damaged {fmt.upper()} file: truncated pixel data")
-        if mode == "P":
-            arr = cv2.cvtColor(arr, cv2.COLOR_BGR2RGB) if arr.ndim == 3 else arr
-        arr = _greyscale(arr, bgr=True)
+        arr = _greyscale(arr)
         meta["photometric"] = "MONOCHROME2"
         pixels, depth = _to_float(arr)
     meta["bit_depth"] = depth
