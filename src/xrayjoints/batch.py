@@ -207,6 +207,7 @@ def process_image(
 
     from .io import load_radiograph
     from .measure import measure
+    from .stats import lengths_from_landmarks
 
     t0 = time.perf_counter()
     rec = ImageRecord(item.key, item.path, _sha256(item.path))
@@ -224,8 +225,9 @@ def process_image(
                     item.key, "warning", "no-spacing", "no pixel spacing known: lengths in px only"
                 )
             )
-        rec.landmarks = m.landmarks_table(item.key).to_dict("records")
-        rec.lengths = m.lengths_table(item.key).to_dict("records")
+        table = m.landmarks_table(item.key)
+        rec.landmarks = table.to_dict("records")
+        rec.lengths = lengths_from_landmarks(table, m.spacing_mm).to_dict("records")
         rec.issues += [_issue(item.key, i.level, i.code, i.message) for i in m.issues]
         rec.ok = bool(rec.landmarks)
         if not rec.ok:
