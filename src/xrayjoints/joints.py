@@ -145,9 +145,18 @@ def sample_profile(
 
 
 def _half_crossing(
-    values: np.ndarray, s: np.ndarray, i0: int, i1: int, lo: float, hi: float
+    values: np.ndarray,
+    s: np.ndarray,
+    i0: int,
+    i1: int,
+    lo: float,
+    hi: float,
+    default: float | None = None,
 ) -> float:
-    """Arc length where `values` first crosses (lo+hi)/2 going from i0 to i1."""
+    """Arc length where `values` first crosses (lo+hi)/2 going from i0 to i1.
+
+    Without a crossing: `default`, else the arc length at `i0`.
+    """
     half = 0.5 * (lo + hi)
     rng = range(i0, i1) if i1 > i0 else range(i0, i1, -1)
     nxt = 1 if i1 > i0 else -1
@@ -156,7 +165,7 @@ def _half_crossing(
         if (a - half) * (b - half) <= 0 and a != b:
             f = (half - a) / (b - a)
             return float(s[i] + f * (s[i + nxt] - s[i]))
-    return float(s[i0])
+    return float(s[i0]) if default is None else default
 
 
 def _parabola_min(values: np.ndarray, s: np.ndarray, i: int) -> float:
@@ -230,13 +239,15 @@ def locate_landmarks(
         float(np.percentile(v[i_tuft : min(n, i_tuft + px(0.5))], 90)) if i_tuft < n - 1 else soft
     )
     # the tuft tapers to a point, so the bone ends early in the rise (40 % of the way)
+    # searched from just inside the skin, never distal to it; no crossing: the steepest point
     s_tuft = _half_crossing(
         v,
         s,
-        max(0, i_tuft - px(0.15)),
+        max(i_skin + px(0.04), i_tuft - px(0.15)),
         min(n - 2, i_tuft + px(0.1)),
         soft,
         soft + 0.8 * (bone - soft),
+        default=float(s[i_tuft]),
     )
     out.positions["TUFT"] = s_tuft
     contrast = max(bone - soft, 1e-6)

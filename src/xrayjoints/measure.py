@@ -253,8 +253,11 @@ def _measure_digit(
     issues += [Issue("warning", code, message) for code, message in found.warnings]
     if cand.cut:  # the "skin" found is the image border: no TIP, and a TUFT only clear of it
         found.positions.pop("TIP", None)
-        if found.positions.get("TUFT", 0.0) < s_tip:
-            found.positions.pop("TUFT", None)
+        if "TUFT" in found.positions:
+            r, c = profile.point_at(found.positions["TUFT"])
+            inside = min(r, c, pixels.shape[0] - 1 - r, pixels.shape[1] - 1 - c)
+            if inside < 0.15 * width:
+                found.positions.pop("TUFT")
     for name in (*JOINTS[finger], "TUFT", "TIP"):
         if name not in found.positions:
             continue
