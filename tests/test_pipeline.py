@@ -17,6 +17,7 @@ from xrayjoints.joints import (
     Profile,
     _mc_ratio,
     bone_centre,
+    gap_centre,
     locate_cmc,
     locate_landmarks,
     sample_profile,
@@ -142,6 +143,28 @@ class TestJoints:
         img[10, :] = 1.0  # a thin line: averaged over 5 lines across it
         p = sample_profile(img, np.array([[10.0, 0.0], [10.0, 49.0]]), band=2, step=1, lines=5)
         np.testing.assert_allclose(p.values, 0.2)
+
+    def test_gap_centre_is_midway_between_bone_ends_not_the_darkest_sample(self):
+        # a gap from 2 to 10 whose floor slopes down towards a bright cortex at 10
+        offs = np.arange(0.0, 21.0)
+        v = np.where(offs < 2, 0.9, np.where(offs > 10, 1.0, 0.3 - 0.02 * offs))
+        assert int(np.argmin(v)) == 10
+        assert gap_centre(v, offs) == pytest.approx(6.0, abs=0.15)
+
+    def test_gap_centre_none_when_the_minimum_is_on_the_edge(self):
+        offs = np.arange(0.0, 11.0)
+        assert gap_centre(offs.copy(), offs) is None
+
+    @given(
+        centre=st.floats(-5, 5),
+        half=st.floats(1.0, 4.0),
+        left=st.floats(0.3, 1.0),
+        right=st.floats(0.3, 1.0),
+    )
+    def test_gap_centre_finds_a_box_gap_whatever_the_bone_levels(self, centre, half, left, right):
+        offs = np.linspace(-10, 10, 401)
+        v = np.where(offs < centre - half, left, np.where(offs > centre + half, right, 0.0))
+        assert gap_centre(v, offs) == pytest.approx(centre, abs=0.06)
 
     def test_bone_centre_none_without_edges(self):
         offs = np.linspace(-10, 10, 41)

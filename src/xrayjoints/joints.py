@@ -448,11 +448,14 @@ def refine_along(
     *,
     reach: float = 0.12,
 ) -> np.ndarray:
-    """Slide a joint point along the axis to the gap's minimum on a narrow central profile.
+    """Slide a joint point along the axis to the middle of the gap on a narrow central profile.
 
     The band-averaged profile places a curved joint line (the metacarpal head's
     dome) proximal to its centre on the axis; a profile only a few pixels wide
-    through the bone's middle finds the gap where the axis crosses it.
+    through the bone's middle finds the gap where the axis crosses it. The
+    joint is midway between the two bone ends (:func:`gap_centre`), which an
+    asymmetric gap (a sharp cortex on one side, a soft epiphysis on the other)
+    moves away from the darkest sample.
 
     Parameters
     ----------
@@ -479,10 +482,55 @@ def refine_along(
         q = point[None, :] + offs[:, None] * t[None, :] + k * normal[None, :]
         acc += ndi.map_coordinates(pixels, [q[:, 0], q[:, 1]], order=1, mode="nearest")
     v = ndi.gaussian_filter1d(acc / 3, max(0.5, 0.01 * width / (offs[1] - offs[0])))
+    at = gap_centre(v, offs)
+    return np.asarray(point, float) if at is None else np.asarray(point, float) + at * t
+
+
+def gap_centre(v: np.ndarray, offs: np.ndarray, level: float = 0.5) -> float | None:
+    """Middle of a dark gap on a profile: halfway between its two bone ends.
+
+    From the darkest sample the profile is followed each way up to the bone's
+    brightness (the first local maximum, past small wiggles); each bone end is
+    where the profile crosses `level` of the way from the gap to that bone.
+    Without both ends the parabola-refined minimum is returned; None when the
+    minimum lies on the window's edge.
+
+    Examples
+    --------
+    >>> offs = np.arange(-10.0, 11.0)
+    >>> v = np.where(offs < -2, 1.0, np.where(offs > 4, 0.6, 0.0))  # gap from -2 to 4
+    >>> round(gap_centre(v, offs), 6)
+    1.0
+    """
+    n = len(v)
     i = int(np.argmin(v))
     if i == 0 or i == n - 1:
-        return np.asarray(point, float)  # no minimum inside the window: keep it
-    return np.asarray(point, float) + _parabola_min(v, offs, i) * t
+        return None
+    lo = float(v[i])
+
+    def bone_end(step: int) -> float | None:
+        top, j_top, j = lo, i, i + step
+        while 0 <= j < n:  # climb to the bone's level; stop once clearly past its peak
+            if v[j] >= top:
+                top, j_top = float(v[j]), j
+            elif v[j] < top - 0.3 * (top - lo):
+                break
+            j += step
+        if top <= lo:
+            return None
+        half = lo + level * (top - lo)
+        prev, j = i, i + step
+        while j != j_top + step:
+            if v[j] >= half:
+                f = (half - v[prev]) / (v[j] - v[prev] + 1e-12)
+                return float(offs[prev] + f * (offs[j] - offs[prev]))
+            prev, j = j, j + step
+        return None
+
+    a, b = bone_end(-1), bone_end(1)
+    if a is None or b is None:
+        return _parabola_min(v, offs, i)
+    return 0.5 * (a + b)
 
 
 def _mc_ratio(finger: str) -> float:
