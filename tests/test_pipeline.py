@@ -81,6 +81,36 @@ class TestAxes:
             dist = np.hypot(cand.tip[0] / hm.scale - tip.y, cand.tip[1] / hm.scale - tip.x)
             assert dist < 25 / SPACING * 0.2 + 40  # within about a finger width of the skin tip
 
+    @staticmethod
+    def _silhouette(touching: bool) -> np.ndarray:
+        """A left hand's silhouette; with `touching`, ring and middle merged side by side."""
+        import cv2
+
+        img = np.full((1000, 800), 0.1, np.float32)
+        cv2.rectangle(img, (200, 500), (560, 900), 0.5, -1)
+        cv2.rectangle(img, (300, 900), (480, 999), 0.5, -1)  # forearm
+        xs = {"little": 230, "ring": 355 if touching else 330, "middle": 415, "index": 520}
+        tops = {"little": 330, "ring": 170, "middle": 130, "index": 180}
+        for f, x in xs.items():
+            cv2.line(img, (x, tops[f]), (x, 600), 0.5, 60)
+            cv2.circle(img, (x, tops[f]), 30, 0.5, -1)
+        for a, b in [((600, 420), (540, 700)), ((700, 300), (600, 420))]:  # the thumb
+            cv2.line(img, a, b, 0.5, 66)
+        cv2.circle(img, (700, 300), 33, 0.5, -1)
+        return img
+
+    @pytest.mark.parametrize("touching", [False, True])
+    def test_digits_merged_in_the_mask_are_told_apart(self, touching):
+        """Two digits touching along their length: the second tip comes from the outline."""
+        hm = digit_mask(self._silhouette(touching), long_side=512)
+        fingers, side, _conf = identify_fingers(find_tips(hm))
+        assert set(fingers) == {"thumb", "index", "middle", "ring", "little"}
+        assert side == "left"
+        ring = fingers["ring"].tip / hm.scale
+        centre = 355 if touching else 330
+        assert abs(ring[1] - centre) < 8  # on the ring's own midline, not the pair's
+        assert 150 < ring[0] < 230
+
 
 class TestJoints:
     def _profile(self, dips, *, n=900, width=100.0, pairs=()):

@@ -121,13 +121,17 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
         if spur.any() and (~spur).any():
             sk = sk.prune_paths(np.flatnonzero(spur.to_numpy()))
             table = summarize(sk, separator="_")
-    h, w = mask.shape
     degrees = sk.degrees
     work = cv2.GaussianBlur(hm.work, (0, 0), 2.0)
-    band = border_band(mask.shape)
-    ground = float(np.percentile(work, 5))
+    ctx = _TipContext(
+        mask,
+        dist,
+        work,
+        border_band(mask.shape),
+        float(np.percentile(work, 5)),
+        np.array(ndi.center_of_mass(mask)),
+    )
     cands: list[TipCandidate] = []
-    centre = np.array(ndi.center_of_mass(mask))
     for i, row in enumerate(table.itertuples()):
         if row.branch_type not in (0, 1):
             continue
@@ -142,10 +146,6 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
             options.append(path[::-1])
         for p in options:
             tip = p[0]
-            # a digit that leaves through the image border (a cut finger) is kept as a
-            # placeholder, so that its neighbours are named right; the forearm is too wide
-            # and points the other way, and the finger set rejects it
-            to_border = min(tip[0], tip[1], h - 1 - tip[0], w - 1 - tip[1])
             length = float(np.sum(np.hypot(*np.diff(p, axis=0).T))) if len(p) > 1 else 0.0
             vals = dist[np.round(p[:, 0]).astype(int), np.round(p[:, 1]).astype(int)]
             k = max(2, len(p))
@@ -161,27 +161,158 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
             norm = float(np.hypot(*span))
             if norm < 1e-6:
                 continue
-            direction = span / norm
-            # a digit cut by the border: its mask goes on, past the skeleton's end, into
-            # the band along the border (a fingertip's mask stops at the skin first)
-            cut = to_border < 1.2 * width and _runs_off(mask, tip, -direction, band)
-            outward = tip - centre
-            pointing = float(np.dot(-direction, outward) / (np.hypot(*outward) + 1e-9))
-            # a fingertip ends in the dark background; a digit's mask that merely stops
-            # (where the palm begins) ends in something as bright as the digit itself
-            inside = _sample(work, tip + 0.5 * width * direction)
-            beyond = _sample(work, tip - 0.9 * width * direction)
-            tipness = (inside - beyond) / max(inside - ground, 1e-3)
-            if cut:
-                tipness = 0.5  # nothing to see beyond the border
-            elif tipness < 0.15:
-                continue
-            score = min(length / width, 2.5) + 2.0 * pointing + 2.0 * min(tipness, 1.0)
-            cands.append(
-                TipCandidate(tip, direction, width, length, p, score, cut=cut, tip_width=tip_width)
-            )
+            cand = _scored(ctx, tip, span / norm, width, tip_width, length, p)
+            if cand is not None:
+                cands.append(cand)
+    extra = _contour_tips(ctx, cands)
+    cands = _drop_fork_stems(cands, extra) + extra
     cands.sort(key=lambda c: -c.score)
     return cands
+
+
+@dataclass
+class _TipContext:
+    """What scoring a fingertip candidate needs of the mask (working resolution)."""
+
+    mask: np.ndarray
+    dist: np.ndarray  # distance to the background
+    work: np.ndarray  # smoothed working image
+    band: int  # border band, pixels
+    ground: float  # background level
+    centre: np.ndarray  # the mask's centre of mass
+
+
+def _scored(
+    ctx: _TipContext,
+    tip: np.ndarray,
+    direction: np.ndarray,
+    width: float,
+    tip_width: float,
+    length: float,
+    path: np.ndarray,
+) -> TipCandidate | None:
+    """A fingertip candidate with its score, or None when it does not end like a digit."""
+    h, w = ctx.mask.shape
+    # a digit that leaves through the image border (a cut finger) is kept as a
+    # placeholder, so that its neighbours are named right; the forearm is too wide
+    # and points the other way, and the finger set rejects it
+    to_border = min(tip[0], tip[1], h - 1 - tip[0], w - 1 - tip[1])
+    # a digit cut by the border: its mask goes on, past the skeleton's end, into
+    # the band along the border (a fingertip's mask stops at the skin first)
+    cut = to_border < 1.2 * width and _runs_off(ctx.mask, tip, -direction, ctx.band)
+    outward = tip - ctx.centre
+    pointing = float(np.dot(-direction, outward) / (np.hypot(*outward) + 1e-9))
+    # a fingertip ends in the dark background; a digit's mask that merely stops
+    # (where the palm begins) ends in something as bright as the digit itself
+    # (sampled at the distal width: the width of two digits merged in the mask would
+    # reach past the background into a film edge)
+    reach = min(width, tip_width) if tip_width >= 3 else width
+    inside = _sample(ctx.work, tip + 0.5 * reach * direction)
+    beyond = _sample(ctx.work, tip - 0.9 * reach * direction)
+    tipness = (inside - beyond) / max(inside - ctx.ground, 1e-3)
+    if cut:
+        tipness = 0.5  # nothing to see beyond the border
+    elif tipness < 0.15:
+        return None
+    score = min(length / width, 2.5) + 2.0 * pointing + 2.0 * min(tipness, 1.0)
+    return TipCandidate(tip, direction, width, length, path, score, cut=cut, tip_width=tip_width)
+
+
+def _contour_tips(ctx: _TipContext, found: list[TipCandidate]) -> list[TipCandidate]:
+    """Fingertips that the skeleton misses: two digits merged in the mask along their length.
+
+    The skeleton of such a pair runs to one tip only; the other still shows on
+    the outline as a sharply convex bend (k-curvature: the outline turns by
+    more than 55 degrees over a finger's width, and the chord across the bend
+    lies inside the mask). Each such bend away from every known tip becomes a
+    candidate that borrows its direction from the nearest known digit
+    (neighbouring digits run nearly parallel); the set choice of
+    :func:`identify_fingers` decides whether it is a finger.
+    """
+    from scipy.signal import find_peaks
+
+    best = sorted(found, key=lambda c: -c.score)[:5]  # the likely digits set the scale
+    good = [c for c in best if not c.cut and c.length >= 2.0 * c.width]
+    if not good:
+        return []
+    ref_w = float(np.median([c.tip_width or c.width for c in good]))
+    h, w = ctx.mask.shape
+    contours, _ = cv2.findContours(
+        ctx.mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE
+    )
+    out: list[TipCandidate] = []
+    k = max(2, int(0.6 * ref_w))
+    for cnt in contours:
+        pts = cnt[:, 0, ::-1].astype(float)  # (row, col), a closed outline
+        n = len(pts)
+        if n < 8 * ref_w:
+            continue
+        before, after = np.roll(pts, k, axis=0), np.roll(pts, -k, axis=0)
+        v1, v2 = pts - before, after - pts
+        turn = np.degrees(
+            np.abs(np.arctan2(v1[:, 0] * v2[:, 1] - v1[:, 1] * v2[:, 0], (v1 * v2).sum(axis=1)))
+        )
+        mid = 0.5 * (before + after)
+        mr = np.clip(np.round(mid[:, 0]).astype(int), 0, h - 1)
+        mc = np.clip(np.round(mid[:, 1]).astype(int), 0, w - 1)
+        turn = np.where(ctx.mask[mr, mc], turn, 0.0)
+        turn = ndi.gaussian_filter1d(turn, 0.1 * ref_w, mode="wrap")
+        peaks, _ = find_peaks(np.concatenate([turn, turn]), height=55.0, distance=int(ref_w))
+        for i in sorted({int(j) % n for j in peaks}):
+            edge = pts[i]
+            known = [c.tip for c in found] + [c.tip for c in out]
+            # (a known tip's own bend lies about half a width distal to it)
+            if any(np.hypot(*(edge - q)) < 0.9 * ref_w for q in known):
+                continue
+            inward = mid[i] - edge
+            inward /= np.hypot(*inward) + 1e-9
+            nb = min(good, key=lambda c: float(np.hypot(*(c.tip - edge))))
+            if float(np.dot(nb.direction, inward)) < 0.6 or np.hypot(*(nb.tip - edge)) > 3 * ref_w:
+                continue  # not a digit's end alongside its neighbour
+            tip = edge + 0.5 * ref_w * nb.direction
+            r, c = round(tip[0]), round(tip[1])
+            if not (0 <= r < h and 0 <= c < w and ctx.mask[r, c]):
+                continue
+            # the bend may be a corner of the cap: centre the tip half a width in from the
+            # digit's free side (the side away from its neighbour)
+            normal = np.array([-nb.direction[1], nb.direction[0]])
+            away = -1.0 if float(np.dot(nb.tip - tip, normal)) > 0 else 1.0
+            for step in np.arange(1.0, 1.5 * ref_w):
+                q = tip + away * step * normal
+                qr, qc = round(q[0]), round(q[1])
+                if not (0 <= qr < h and 0 <= qc < w and ctx.mask[qr, qc]):
+                    tip = q - away * 0.5 * ref_w * normal
+                    break
+            path = tip + np.arange(0.0, nb.length, 1.0)[:, None] * nb.direction[None, :]
+            cand = _scored(ctx, tip, nb.direction, ref_w, ref_w, nb.length, path)
+            if cand is not None and not cand.cut:
+                out.append(cand)
+    return out
+
+
+def _drop_fork_stems(cands: list[TipCandidate], extra: list[TipCandidate]) -> list[TipCandidate]:
+    """Drop a skeleton end that stands between two outline tips: the stem of a merged pair.
+
+    When both arms of the skeleton's fork in a merged pair are short they are
+    pruned as spurs, and the skeleton ends at the fork between the two tips,
+    twice a digit wide; the two tips themselves come from the outline.
+    """
+    if not extra:
+        return cands
+    ref_w = float(np.median([c.tip_width or c.width for c in extra]))
+    keep = []
+    for c in cands:
+        if (c.tip_width or c.width) > 1.4 * ref_w:
+            normal = np.array([-c.direction[1], c.direction[0]])
+            offs = [
+                float(np.dot(e.tip - c.tip, normal))
+                for e in extra
+                if np.hypot(*(e.tip - c.tip)) < 1.6 * ref_w
+            ]
+            if any(o > 0.25 * ref_w for o in offs) and any(o < -0.25 * ref_w for o in offs):
+                continue
+        keep.append(c)
+    return keep
 
 
 def _runs_off(mask: np.ndarray, start: np.ndarray, step: np.ndarray, band: int) -> bool:
