@@ -307,9 +307,9 @@ def test_real_images_reach_the_recorded_level(real_data):
     parts = [measure(load_radiograph(base / "images" / k)).landmarks_table(k) for k in keys]
     err, presence = landmark_errors(pd.concat(parts), manual[manual.landmark != "CMC"], spacing)
     n_manual = presence.in_manual.sum()
-    assert len(err) / n_manual >= 0.95
-    assert (err.error_mm <= 2).sum() / n_manual >= 0.70
-    assert err.error_mm.median() <= 1.25
+    assert len(err) / n_manual >= 0.98
+    assert (err.error_mm <= 2).sum() / n_manual >= 0.75
+    assert err.error_mm.median() <= 1.2
 
 
 def test_real_rsna_reaches_the_recorded_level(real_data):
@@ -326,4 +326,4 @@ def test_real_rsna_reaches_the_recorded_level(real_data):
     pct = 100 * err.error_px / err.set_index(["image", "finger"]).index.map(length).to_numpy()
     n_manual = presence.in_manual.sum()
     assert len(err) / n_manual >= 0.98
-    assert (pct <= 3).sum() / n_manual >= 0.58
+    assert (pct <= 3).sum() / n_manual >= 0.62
