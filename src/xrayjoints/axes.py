@@ -401,7 +401,10 @@ def identify_fingers(
     if len(order) == 5 or max(t_first, t_last) > 35.0:
         if t_last > t_first:
             order = order[::-1]
-        names = FINGERS[: len(order)]
+            ang = ang[np.argsort(ang)][::-1]
+        else:
+            ang = ang[np.argsort(ang)]
+        names = _names_with_a_gap(ang) if len(order) == 4 else FINGERS[: len(order)]
         confidence = min(1.0, abs(t_last - t_first) / 20.0)
     else:  # no thumb among them (cut off, or hidden): index is the wider end
         if order[-1].width > order[0].width:
@@ -420,6 +423,29 @@ def identify_fingers(
     if len(order) < 5:
         confidence *= 0.7
     return fingers, side, confidence
+
+
+def _names_with_a_gap(ang: np.ndarray) -> tuple[str, ...]:
+    """Names of a thumb and three fingers, from their angles round the hand (thumb first).
+
+    The fingers' tips lie at about even angles round the hand; where one of
+    the gaps between the three is about twice the other, the middle or ring
+    finger is missing there (hidden, merged with a neighbour or amputated).
+    Otherwise the little finger is taken as the missing one.
+
+    Examples
+    --------
+    >>> _names_with_a_gap(np.array([-60.0, -20.0, 0.0, 20.0]))
+    ('thumb', 'index', 'middle', 'ring')
+    >>> _names_with_a_gap(np.array([-60.0, -20.0, 20.0, 40.0]))
+    ('thumb', 'index', 'ring', 'little')
+    """
+    g1, g2 = abs(float(ang[2] - ang[1])), abs(float(ang[3] - ang[2]))
+    if g1 > 1.6 * g2:
+        return ("thumb", "index", "ring", "little")
+    if g2 > 1.6 * g1:
+        return ("thumb", "index", "middle", "little")
+    return FINGERS[:4]
 
 
 def _best_set(cands: list[TipCandidate]) -> list[TipCandidate]:
