@@ -196,6 +196,12 @@ class TestJoints:
         v = np.where(offs < centre - half, left, np.where(offs > centre + half, right, 0.0))
         assert gap_centre(v, offs) == pytest.approx(centre, abs=0.06)
 
+    def test_bone_centre_finds_a_bone_beside_the_axis(self):
+        """A bone wholly to one side (the axis ran beside it) is still found, not lost."""
+        offs = np.linspace(-8, 8, 33)
+        prof = np.where(np.abs(offs - 4.5) <= 2.5, 1.0, 0.3)  # from +2 to +7
+        assert bone_centre(prof, offs, 20.0) == pytest.approx(4.5, abs=0.3)
+
     def test_bone_centre_none_without_edges(self):
         offs = np.linspace(-10, 10, 41)
         assert bone_centre(np.ones(41), offs, 20.0) is None

@@ -547,6 +547,7 @@ def track_axis(
     along = np.array([-step, 0.0, step])
     half = BONE_SEARCH * width
     offsets = np.linspace(-half, half, 41)
+    n_off = len(offsets)
     # the loop runs in plain floats: it is the hot path of a measurement
     d0 = np.asarray(direction, float)
     d0 = d0 / (float(np.hypot(*d0)) + 1e-12)
@@ -571,10 +572,12 @@ def track_axis(
             pts.append((pr, pc))
             continue
         nr, nc = -dc, dr
-        # three parallel profiles across the axis, averaged, in one interpolation call
+        # three parallel profiles across the axis, summed (what follows is scale-free), in
+        # one interpolation call
         rr = qr + grid_o * nr + grid_a * dr
         cc = qc + grid_o * nc + grid_a * dc
-        prof = _bilinear(pixels, rr.ravel(), cc.ravel()).reshape(3, -1).mean(axis=0)
+        three = _bilinear(pixels, rr.ravel(), cc.ravel())
+        prof = three[:n_off] + three[n_off : 2 * n_off] + three[2 * n_off :]
         shift = bone_centre(prof, offsets, width)
         if shift is None:  # no clear bone edges (the pulp, a joint): centre of brightness
             base = np.linspace(prof[0], prof[-1], len(prof))

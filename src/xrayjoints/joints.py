@@ -364,8 +364,10 @@ BONE_SEARCH = 0.4
 def bone_centre(prof: np.ndarray, offs: np.ndarray, width: float) -> float | None:
     """Offset of the bone's middle on a profile across a digit, or None.
 
-    The bone's two cortical edges are the strongest rise left of the axis and
-    the strongest fall right of it; the middle lies halfway between them.
+    The bone's two cortical edges are the strongest pair of a rise and a fall
+    to its right, 0.2-0.85 widths apart (pairs nearer the axis weigh more, but
+    a bone wholly beside the axis is found too); the middle lies halfway
+    between them.
     `offs` must be increasing (this runs at every step of the tracker, so it
     is written for speed).
 
@@ -377,22 +379,37 @@ def bone_centre(prof: np.ndarray, offs: np.ndarray, width: float) -> float | Non
     2.0
     """
     p = np.asarray(prof, dtype=float)
-    sm = np.empty_like(p)
-    sm[1:-1] = 0.25 * p[:-2] + 0.5 * p[1:-1] + 0.25 * p[2:]
-    sm[0], sm[-1] = 0.75 * p[0] + 0.25 * p[1], 0.75 * p[-1] + 0.25 * p[-2]
-    g = np.empty_like(sm)
-    g[1:-1] = 0.5 * (sm[2:] - sm[:-2])
-    g[0], g[-1] = sm[1] - sm[0], sm[-1] - sm[-2]
-    n_left = int(np.searchsorted(offs, -0.04 * width))  # offs < -0.04 w
-    n_right = int(np.searchsorted(offs, 0.04 * width, side="right"))  # offs > 0.04 w
-    if n_left == 0 or n_right >= len(offs):
+    # smoothed (1-2-1) and differentiated in one pass; no edge in the two outermost samples
+    g = np.zeros(len(p))
+    g[2:-2] = 0.125 * (p[4:] - p[:-4]) + 0.25 * (p[3:-1] - p[1:-3])
+    # the strongest pair of a rise and a fall a bone's width apart, wherever it lies in the
+    # window (a bone beside the axis too), nearer the axis preferred
+    il, ir, weight = _edge_pairs(offs, width)
+    rise, fall = g[il], g[ir]
+    score = (rise - fall) * weight
+    score[(rise <= 0) | (fall >= 0)] = -1.0  # valid scores are > 0
+    k = int(np.argmax(score))
+    if score[k] <= 0:
         return None
-    il = int(np.argmax(g[:n_left]))
-    ir = n_right + int(np.argmin(g[n_right:]))
-    span = offs[ir] - offs[il]
-    if 0.2 * width <= span <= 0.85 * width and g[il] > 0 and g[ir] < 0:
-        return 0.5 * (_peak(g, offs, il) + _peak(-g, offs, ir))
-    return None
+    return 0.5 * (_peak(g, offs, int(il[k])) + _peak(-g, offs, int(ir[k])))
+
+
+_PAIRS: dict[tuple[int, float, float, float], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def _edge_pairs(offs: np.ndarray, width: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Index pairs (rise, fall) 0.2-0.85 widths apart and their nearness weights (cached)."""
+    key = (len(offs), float(offs[0]), float(offs[-1]), float(width))
+    hit = _PAIRS.get(key)
+    if hit is None:
+        span = offs[None, :] - offs[:, None]
+        il, ir = np.nonzero((span >= 0.2 * width) & (span <= 0.85 * width))
+        reach = float(np.abs(offs).max()) + 1e-12
+        weight = 1 - 0.5 * np.abs(0.5 * (offs[il] + offs[ir])) / reach
+        if len(_PAIRS) > 256:
+            _PAIRS.clear()
+        hit = _PAIRS[key] = (il, ir, weight)
+    return hit
 
 
 def _peak(g: np.ndarray, offs: np.ndarray, i: int) -> float:
