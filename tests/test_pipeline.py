@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from xrayjoints.axes import find_tips, identify_fingers
+from xrayjoints.axes import find_tips, identify_fingers, track_axis
 from xrayjoints.compare import landmark_errors
 from xrayjoints.errors import NoHandFoundError
 from xrayjoints.hand import digit_mask, to_work
@@ -110,6 +110,21 @@ class TestAxes:
         centre = 355 if touching else 330
         assert abs(ring[1] - centre) < 8  # on the ring's own midline, not the pair's
         assert 150 < ring[0] < 230
+
+    @pytest.mark.parametrize("degrees", [-20, 0, 20])
+    def test_tracker_follows_a_bone_that_leaves_the_start_direction(self, degrees):
+        import cv2
+
+        img = np.full((420, 300), 0.5, np.float32)  # soft tissue
+        ang = np.radians(degrees)
+        cv2.line(img, (150, 20), (int(150 + 380 * np.tan(ang)), 400), 1.0, 14)  # the bone
+        pts, _ = track_axis(
+            img, np.array([20.0, 150.0]), np.array([1.0, 0.0]), 60.0, length=350, distal_margin=0
+        )
+        for row in (150, 250, 330):
+            i = int(np.argmin(np.abs(pts[:, 0] - row)))
+            on_bone = 150 + (pts[i, 0] - 20) * np.tan(ang)
+            assert abs(pts[i, 1] - on_bone) < 2.0
 
 
 class TestJoints:

@@ -559,6 +559,7 @@ def track_axis(
     core = np.abs(offsets) <= 0.35 * width
     n_steps = int(length / step)
     n_tracked = int((length if tracked is None else tracked) / step)
+    run = 0  # signed count of steps in a row that saw the bone well to the same side
     for i in range(n_steps):
         qr, qc = pr + step * dr, pc + step * dc
         if not (0 <= qr <= h - 1 and 0 <= qc <= w - 1):
@@ -584,8 +585,14 @@ def track_axis(
             wgt = np.where(core, np.clip(prof - base, 0, None), 0) ** 2
             total = float(wgt.sum())
             shift = float(np.dot(wgt, offsets)) / total if total > 1e-12 else 0.0
-        # only a small sideways step (slope 0.2): a neighbouring bone must not capture the track
-        side = min(max(0.5 * shift, -0.2 * step), 0.2 * step)
+        # only a small sideways step (slope 0.2): a neighbouring bone must not capture the
+        # track; but a bone seen steadily to one side (a curved digit) is followed faster
+        if abs(shift) > 0.12 * width and (shift > 0) == (run > 0):
+            run += 1 if shift > 0 else -1
+        else:
+            run = (1 if shift > 0 else -1) if abs(shift) > 0.12 * width else 0
+        cap = (0.5 if abs(run) >= 3 else 0.2) * step
+        side = min(max(0.5 * shift, -cap), cap)
         qr, qc = qr + side * nr, qc + side * nc
         mr, mc = qr - pr, qc - pc
         nm = math.hypot(mr, mc)
