@@ -155,6 +155,14 @@ class TestJoints:
         found = locate_landmarks(prof, "middle", 100.0, tip_index=70)
         assert found.positions["PIP"] == pytest.approx(450, abs=1.5)
 
+    def test_impossible_proportions_are_not_reported(self):
+        # the MCP's dip unseen: a dip 0.2 widths proximal to the PIP would give J1/J = 0.05
+        prof, _w = self._profile([180, 450, 470])
+        found = locate_landmarks(prof, "middle", 100.0, tip_index=70)
+        assert not {"DIP", "PIP", "MCP"} & set(found.positions)
+        assert "TUFT" in found.positions
+        assert any(code == "joints-not-found" for code, _ in found.warnings)
+
     def test_too_few_dips(self):
         prof, _w = self._profile([180])
         found = locate_landmarks(prof, "ring", 100.0, tip_index=70)

@@ -303,6 +303,17 @@ def locate_landmarks(
     seg = np.diff([s_tip, *[s[i] for i in picked]])
     rel = seg[::-1] / seg.sum()
     z = [abs((rel[k] - mu) / sd) for k, (mu, sd) in enumerate(priors)]
+    if max(z) > IMPOSSIBLE_Z:
+        # no hand has such proportions: a joint space was not seen (an axis beside the
+        # bones, a faint joint), and reporting the others would put a wrong J into the stats
+        out.warnings.append(
+            (
+                "joints-not-found",
+                f"the {finger}'s joint spaces give impossible relative lengths "
+                f"({', '.join(f'{r:.2f}' for r in rel)}); its joints are not reported",
+            )
+        )
+        return out
     if max(z) > 2.5:
         out.warnings.append(
             (
@@ -321,6 +332,10 @@ def locate_landmarks(
         out.confidence[name] = float(np.clip(ev * (0.5 + 0.5 * fit_conf), 0.01, 1.0))
     return out
 
+
+#: A relative length this many prior SDs from the paper's mean is impossible, not doubtful:
+#: the digit's joints are then not reported.
+IMPOSSIBLE_Z = 6.0
 
 #: A dip counts as the partner of a chosen joint when at least this strong relative to it.
 PAIR_RATIO = 0.4
