@@ -111,6 +111,25 @@ class TestAxes:
         assert abs(ring[1] - centre) < 8  # on the ring's own midline, not the pair's
         assert 150 < ring[0] < 230
 
+    def test_a_low_scoring_end_does_not_fill_a_missing_finger(self):
+        """A carpal bone's or forearm's end (low score) is not taken for the missing little."""
+        from dataclasses import replace
+
+        from xrayjoints.axes import MIN_DIGIT_SCORE
+
+        hm = digit_mask(self._silhouette(False), long_side=512)
+        cands = find_tips(hm)
+        fingers, _, _ = identify_fingers(cands)
+        little = fingers["little"]
+        rest = [c for c in cands if c is not little]
+        score = 2.5  # a weak end, below MIN_DIGIT_SCORE, where a little finger could be
+        assert score < MIN_DIGIT_SCORE
+        fake = replace(little, tip=little.tip + np.array([60.0, 0.0]), score=score)
+        found, side, _ = identify_fingers([*rest, fake])
+        assert side == "left"
+        assert all(c is not fake for c in found.values())
+        assert set(found) == {"thumb", "index", "middle", "ring"}
+
     @pytest.mark.parametrize("degrees", [-20, 0, 20])
     def test_tracker_follows_a_bone_that_leaves_the_start_direction(self, degrees):
         import cv2

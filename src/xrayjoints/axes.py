@@ -369,7 +369,9 @@ def identify_fingers(
     """
     if not cands:
         return {}, None, 0.0
-    good = _best_set(cands[:10])
+    # a candidate that scores below MIN_DIGIT_SCORE does not end like a digit (a carpal
+    # bone, a corner of the forearm): it may not fill a gap in the set
+    good = _best_set([c for c in cands if c.score >= MIN_DIGIT_SCORE][:10])
     if len(good) < 2:
         return {}, None, 0.0
     ref_w = float(np.median([c.width for c in good]))
@@ -399,12 +401,14 @@ def identify_fingers(
 
     t_first, t_last = thumbness(0, 1), thumbness(-1, -2)
     if len(order) == 5 or max(t_first, t_last) > 35.0:
+        ang = ang[np.argsort(ang)]
         if t_last > t_first:
-            order = order[::-1]
-            ang = ang[np.argsort(ang)][::-1]
+            order, ang = order[::-1], ang[::-1]
+        if len(order) == 4:
+            reach = np.array([-float(np.dot(c.tip, mean_dir)) for c in order]) / ref_w
+            names = _names_with_a_gap(ang, reach)
         else:
-            ang = ang[np.argsort(ang)]
-        names = _names_with_a_gap(ang) if len(order) == 4 else FINGERS[: len(order)]
+            names = FINGERS[: len(order)]
         confidence = min(1.0, abs(t_last - t_first) / 20.0)
     else:  # no thumb among them (cut off, or hidden): index is the wider end
         if order[-1].width > order[0].width:
@@ -425,13 +429,20 @@ def identify_fingers(
     return fingers, side, confidence
 
 
-def _names_with_a_gap(ang: np.ndarray) -> tuple[str, ...]:
-    """Names of a thumb and three fingers, from their angles round the hand (thumb first).
+#: Lowest candidate score of a digit (a real one, even cut or faint, scores about 4.5-6.5).
+MIN_DIGIT_SCORE = 3.0
+
+
+def _names_with_a_gap(ang: np.ndarray, reach: np.ndarray | None = None) -> tuple[str, ...]:
+    """Names of a thumb and three fingers, from their tips round the hand (thumb first).
 
     The fingers' tips lie at about even angles round the hand; where one of
     the gaps between the three is about twice the other, the middle or ring
     finger is missing there (hidden, merged with a neighbour or amputated).
-    Otherwise the little finger is taken as the missing one.
+    Otherwise the middle finger, the longest, tells: when the tips' `reach`
+    (how far each one lies along the fingers' direction, in finger widths)
+    falls steadily away from the thumb, the first finger is the middle one
+    and the index is missing; else the little finger is.
 
     Examples
     --------
@@ -439,12 +450,16 @@ def _names_with_a_gap(ang: np.ndarray) -> tuple[str, ...]:
     ('thumb', 'index', 'middle', 'ring')
     >>> _names_with_a_gap(np.array([-60.0, -20.0, 20.0, 40.0]))
     ('thumb', 'index', 'ring', 'little')
+    >>> _names_with_a_gap(np.array([-60.0, -20.0, 0.0, 20.0]), np.array([0.0, 3.0, 2.4, 1.0]))
+    ('thumb', 'middle', 'ring', 'little')
     """
     g1, g2 = abs(float(ang[2] - ang[1])), abs(float(ang[3] - ang[2]))
     if g1 > 1.6 * g2:
         return ("thumb", "index", "ring", "little")
     if g2 > 1.6 * g1:
         return ("thumb", "index", "middle", "little")
+    if reach is not None and reach[1] > reach[2] + 0.3 and reach[2] > reach[3]:
+        return ("thumb", "middle", "ring", "little")
     return FINGERS[:4]
 
 
