@@ -130,6 +130,21 @@ class TestAxes:
         assert all(c is not fake for c in found.values())
         assert set(found) == {"thumb", "index", "middle", "ring"}
 
+    @given(st.integers(0, 2**32 - 1))
+    @settings(max_examples=25, deadline=None)
+    def test_bilinear_agrees_with_scipy(self, seed):
+        """The tracker's OpenCV sampling matches scipy's, inside and beyond the image."""
+        from scipy import ndimage as ndi
+
+        from xrayjoints.axes import _bilinear
+
+        rng = np.random.default_rng(seed)
+        img = rng.random((40, 30)).astype(np.float32)
+        rows, cols = rng.uniform(-5, 45, 123), rng.uniform(-5, 35, 123)
+        ref = ndi.map_coordinates(img.astype(float), [rows, cols], order=1, mode="nearest")
+        # remap resolves coordinates to 1/32 pixel: about 0.016 of a unit step between pixels
+        np.testing.assert_allclose(_bilinear(img, rows, cols), ref, atol=0.02)
+
     @pytest.mark.parametrize("degrees", [-20, 0, 20])
     def test_tracker_follows_a_bone_that_leaves_the_start_direction(self, degrees):
         import cv2

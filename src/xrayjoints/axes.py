@@ -512,6 +512,16 @@ def _best_set_of(cands: list[TipCandidate], size: int) -> tuple[list[TipCandidat
 
 
 def _bilinear(img: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """Bilinear samples at (rows, cols), the border replicated beyond the image.
+
+    OpenCV's remap (coordinates resolved to 1/32 pixel) for float32 images, a
+    few times faster than scipy's map_coordinates on the tracker's short
+    profiles; scipy otherwise. The tests check the two agree.
+    """
+    if img.dtype == np.float32 and 0 < np.size(rows) < 30000:  # remap's maps are < 32767 wide
+        mx = np.asarray(cols, np.float32).reshape(1, -1)
+        my = np.asarray(rows, np.float32).reshape(1, -1)
+        return cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[0]
     return ndi.map_coordinates(img, [rows, cols], order=1, mode="nearest")
 
 
