@@ -1,0 +1,121 @@
+#!/usr/bin/env python
+"""Split landmark errors on the shared real radiographs along and across each digit.
+
+Usage::
+
+    python scripts/error_split.py                 # ../shared/data/real
+    python scripts/error_split.py --real DIR -o split.csv
+
+For every manual landmark the detected one is compared in the digit's own
+frame: *along* the manual MCP->TUFT line (positive = distal) and *across* it,
+both in % of that length. A systematic offset along the axis for every
+landmark type (TUFT included) points at an annotation convention or a
+coordinate offset rather than at the method; so does a constant (dx, dy) that
+explains much of the error. The script reports the median offsets per set and
+landmark, the bins of the total error (<= 3 %, 3-6 %, > 6 %), and the share
+within 3 % of the finger's length before and after taking one constant shift
+(the median dx, dy over all matched points) off the detections. The shift is
+a diagnosis only; xrayjoints never applies it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from xrayjoints.errors import XrayJointsError
+from xrayjoints.io import load_radiograph
+from xrayjoints.measure import measure
+
+
+def split(root: Path, name: str) -> pd.DataFrame:
+    """One row per manual landmark of set `name` (CMC left out) with its error components."""
+    base = root / name
+    manual = pd.read_csv(base / "landmarks.csv")
+    manual = manual[manual.landmark != "CMC"]
+    rows = []
+    for key in sorted(manual.image.unique()):
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                det = measure(load_radiograph(base / "images" / key)).landmarks_table(key)
+        except XrayJointsError as exc:
+            print(f"  {key}: {exc}", file=sys.stderr)
+            det = pd.DataFrame(columns=["finger", "landmark", "x", "y"])
+        for finger, g in manual[manual.image == key].groupby("finger"):
+            m = g.set_index("landmark")[["x", "y"]].astype(float)
+            if not {"MCP", "TUFT"} <= set(m.index):
+                continue
+            axis = m.loc["TUFT"].to_numpy() - m.loc["MCP"].to_numpy()
+            length = float(np.hypot(*axis))
+            u = axis / length
+            n = np.array([-u[1], u[0]])
+            d = det[det.finger == finger].set_index("landmark")
+            for lm, (mx, my) in m.iterrows():
+                row = {"set": name, "image": key, "finger": finger, "landmark": lm}
+                row["length"] = length
+                if lm in d.index:
+                    e = np.array([d.loc[lm, "x"] - mx, d.loc[lm, "y"] - my], float)
+                    row.update(dx=e[0], dy=e[1], along=100 * e @ u / length)
+                    row.update(across=100 * e @ n / length)
+                rows.append(row)
+    out = pd.DataFrame(rows)
+    out["error_pct"] = np.hypot(out["along"], out["across"])
+    return out
+
+
+def report(df: pd.DataFrame) -> None:
+    """Print the medians, the error bins and the share within 3 % with and without a shift."""
+    med = df.groupby(["set", "landmark"])[["along", "across"]].median().round(2)
+    print("median offset, % of the finger's MCP->TUFT length (along: + distal)")
+    print(med.to_string())
+    for name, g in df.groupby("set"):
+        e = g["error_pct"]
+        bins = pd.cut(e, [0, 3, 6, np.inf], labels=["<=3 %", "3-6 %", ">6 %"]).value_counts()
+        matched = g.dropna(subset=["dx"])
+        sx, sy = matched["dx"].median(), matched["dy"].median()
+        shifted = 100 * np.hypot(matched["dx"] - sx, matched["dy"] - sy) / matched["length"]
+        print(f"\n== {name}: {len(g)} manual points, {len(matched)} matched ==")
+        print("error bins: " + ", ".join(f"{k} {v}" for k, v in bins.items()))
+        print(f"not detected: {len(g) - len(matched)}")
+        print(
+            f"within 3 % (of the matched): {float((matched['error_pct'] <= 3).mean()):.3f}; "
+            f"after one constant shift of ({sx:+.2f}, {sy:+.2f}) px: "
+            f"{float((shifted <= 3).mean()):.3f}"
+        )
+        per_image = matched.groupby("image")["dy"].mean()
+        print(
+            f"mean dy per image > 0 in {int((per_image > 0).sum())} of {len(per_image)} images "
+            f"(median {per_image.median():+.2f} px)"
+        )
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument(
+        "--real",
+        default=str(Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real"),
+    )
+    ap.add_argument("-o", "--output", help="write every point's components to this CSV")
+    args = ap.parse_args(argv)
+    root = Path(args.real)
+    parts = [split(root, s) for s in ("dha", "rsna") if (root / s / "landmarks.csv").is_file()]
+    if not parts:
+        print(f"no annotated sets under {root}", file=sys.stderr)
+        return 2
+    df = pd.concat(parts, ignore_index=True)
+    report(df)
+    if args.output:
+        df.to_csv(args.output, index=False)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
