@@ -3,10 +3,15 @@
 1. The mask of :mod:`xrayjoints.hand` is skeletonised (scikit-image) and its
    graph built with skan. Every branch that ends in a free end point is a
    fingertip candidate; its local width comes from the distance transform.
+   Two digits that touch along their length merge in the mask and give the
+   skeleton one tip; the other is found as a sharp convex bend of the
+   outline (k-curvature).
 2. Five candidates that look like fingers (wide, long, pointing away from
    the hand) are chosen and ordered round the hand; the thumb is the end of
-   the arc whose direction departs most from the others. The side follows
-   from the thumb's position in a posteroanterior view.
+   the arc whose direction departs most from the others. With four, the
+   gaps between the tips and the middle finger's reach tell which one is
+   missing. The side follows from the thumb's position in a
+   posteroanterior view.
 3. At full resolution each digit's axis is tracked from beyond the fingertip
    into the palm along the bright bone ridge: at every step a profile across
    the axis gives the bone's centre, so the axis follows the bones (through

@@ -12,9 +12,12 @@ dips and by how well the segment lengths they imply fit the relative lengths
 of the source paper (J1 ≈ J2 + J3, the proximal phalanx about as long as the
 middle and distal together) and the digit's width. Children's growth plates
 (a second dip 2-5 mm distal to a joint) are resolved by taking the proximal
-dip of such a pair. ``TUFT`` is the proximal-most rise from soft tissue to
-bone near the tip, ``TIP`` the rise from background to soft tissue, both
-refined to the half level; joint minima are refined by a parabola.
+dip of such a pair. Proportions no hand has (more than ``IMPOSSIBLE_Z`` prior
+SDs off) mean a joint space was not seen: the digit's joints are then not
+reported. ``TUFT`` is the proximal-most rise from soft tissue to bone near
+the tip, ``TIP`` the rise from background to soft tissue, both refined to the
+half level. In :mod:`~xrayjoints.measure` each joint is then moved onto the
+bone's midline and to the middle of its gap (:func:`gap_centre`).
 """
 
 from __future__ import annotations
@@ -379,10 +382,10 @@ BONE_SEARCH = 0.4
 def bone_centre(prof: np.ndarray, offs: np.ndarray, width: float) -> float | None:
     """Offset of the bone's middle on a profile across a digit, or None.
 
-    The bone's two cortical edges are the strongest pair of a rise and a fall
-    to its right, 0.2-0.85 widths apart (pairs nearer the axis weigh more, but
-    a bone wholly beside the axis is found too); the middle lies halfway
-    between them.
+    The bone's two cortical edges are a rise and, 0.2-0.85 widths to its
+    right, a fall: the pair with the largest summed slope (pairs nearer the
+    axis weigh more, but a bone wholly beside the axis is found too). The
+    middle lies halfway between them.
     `offs` must be increasing (this runs at every step of the tracker, so it
     is written for speed).
 
