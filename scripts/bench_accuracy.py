@@ -34,9 +34,12 @@ from xrayjoints.synth import make_phantom
 
 SCORED = ("MCP", "PIP", "DIP", "IP", "TUFT", "TIP")
 OPTIONAL = ("CMC",)  # reported on its own row and in "all+CMC"
+#: The shared real radiographs, beside the project's checkout.
+REAL_DEFAULT = str(Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real")
 
 
-def _measure_table(images: dict[str, object]) -> pd.DataFrame:
+def measure_table(images: dict[str, object]) -> pd.DataFrame:
+    """Landmarks of every image (a failed one is reported on stderr and left out)."""
     parts = []
     for key, rg in images.items():
         try:
@@ -108,7 +111,7 @@ def bench_real(root: Path) -> list[pd.DataFrame]:
         )
         images = {k: load_radiograph(base / "images" / k) for k in sorted(manual.image.unique())}
         t0 = time.perf_counter()
-        det = _measure_table(images)
+        det = measure_table(images)
         dt = time.perf_counter() - t0
         err, presence = landmark_errors(det, manual, spacing)
         rel = _finger_length(manual)
@@ -132,7 +135,7 @@ def bench_phantoms(n: int, seed: int) -> list[pd.DataFrame]:
             truth.append(ph.landmarks.assign(image=key))
             spacing[key] = ph.spacing_mm
         manual = pd.concat(truth, ignore_index=True)
-        det = _measure_table(images)
+        det = measure_table(images)
         err, presence = landmark_errors(det, manual, spacing)
         rep = _report(f"phantom-{preset}", err, presence, mm=True, rel=None)
         print(f"\n== phantoms, {preset}: {n} images (seeds {seed}..{seed + n - 1}) ==")
@@ -145,10 +148,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    ap.add_argument(
-        "--real",
-        default=str(Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real"),
-    )
+    ap.add_argument("--real", default=REAL_DEFAULT)
     ap.add_argument("--no-real", action="store_true")
     ap.add_argument("--phantoms", type=int, default=40, help="phantoms per preset (0: none)")
     ap.add_argument("--seed", type=int, default=7000)

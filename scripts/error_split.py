@@ -22,15 +22,13 @@ from __future__ import annotations
 
 import argparse
 import sys
-import warnings
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from xrayjoints.errors import XrayJointsError
+from bench_accuracy import REAL_DEFAULT, measure_table  # this script's folder is on sys.path
 from xrayjoints.io import load_radiograph
-from xrayjoints.measure import measure
 
 
 def split(root: Path, name: str) -> pd.DataFrame:
@@ -38,15 +36,11 @@ def split(root: Path, name: str) -> pd.DataFrame:
     base = root / name
     manual = pd.read_csv(base / "landmarks.csv")
     manual = manual[manual.landmark != "CMC"]
+    keys = sorted(manual.image.unique())
+    detected = measure_table({k: load_radiograph(base / "images" / k) for k in keys})
     rows = []
-    for key in sorted(manual.image.unique()):
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                det = measure(load_radiograph(base / "images" / key)).landmarks_table(key)
-        except XrayJointsError as exc:
-            print(f"  {key}: {exc}", file=sys.stderr)
-            det = pd.DataFrame(columns=["finger", "landmark", "x", "y"])
+    for key in keys:
+        det = detected[detected.image == key]
         for finger, g in manual[manual.image == key].groupby("finger"):
             m = g.set_index("landmark")[["x", "y"]].astype(float)
             if not {"MCP", "TUFT"} <= set(m.index):
@@ -99,10 +93,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    ap.add_argument(
-        "--real",
-        default=str(Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real"),
-    )
+    ap.add_argument("--real", default=REAL_DEFAULT)
     ap.add_argument("-o", "--output", help="write every point's components to this CSV")
     args = ap.parse_args(argv)
     root = Path(args.real)
