@@ -111,6 +111,21 @@ class TestAxes:
         assert abs(ring[1] - centre) < 8  # on the ring's own midline, not the pair's
         assert 150 < ring[0] < 230
 
+    def test_two_hands_side_by_side_are_split(self):
+        from xrayjoints.axes import split_hands
+
+        one = self._silhouette(False)  # a left hand
+        hm = digit_mask(np.hstack([one, one[:, ::-1]]), long_side=512)
+        cands = find_tips(hm)
+        groups = split_hands(cands)
+        assert len(groups) == 2
+        for group, side in zip(groups, ["left", "right"], strict=True):
+            fingers, found_side, _ = identify_fingers(group)
+            assert set(fingers) == {"thumb", "index", "middle", "ring", "little"}
+            assert found_side == side
+        single = find_tips(digit_mask(one, long_side=512))
+        assert split_hands(single) == [single]
+
     def test_a_low_scoring_end_does_not_fill_a_missing_finger(self):
         """A carpal bone's or forearm's end (low score) is not taken for the missing little."""
         from dataclasses import replace
@@ -326,6 +341,21 @@ class TestMeasure:
         rng = np.random.default_rng(0)
         with pytest.raises(NoHandFoundError, match="no hand"):
             measure(Radiograph(rng.random((300, 300)).astype(np.float32), None, None, {}))
+
+    def test_two_hands_measure_one_and_say_so(self, phantom):
+        """A film with two hands: one whole hand is measured (not a mix), with a warning."""
+        px = phantom.pixels
+        both = np.hstack([px, px[:, ::-1]])
+        m = measure(Radiograph(both, phantom.spacing_mm, None, {}))
+        assert any(i.code == "two-hands" for i in m.issues)
+        err, _ = _errors_mm(m, phantom)
+        if (err.error_mm > 20).mean() > 0.5:  # the mirrored copy was measured: mirror the truth
+            mirrored = phantom.landmarks.assign(x=both.shape[1] - 1 - phantom.landmarks.x)
+            err, _ = landmark_errors(
+                m.landmarks_table("a"), mirrored.assign(image="a"), {"a": phantom.spacing_mm}
+            )
+        assert err.error_mm.median() < 1.0
+        assert len(err) >= 20
 
     def test_negative_is_inverted(self, phantom):
         m = measure(Radiograph(1 - phantom.pixels, SPACING, None, {}))

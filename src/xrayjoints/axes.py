@@ -438,6 +438,42 @@ def identify_fingers(
 MIN_DIGIT_SCORE = 3.0
 
 
+def split_hands(cands: list[TipCandidate]) -> list[list[TipCandidate]]:
+    """The candidates of each hand when the film holds two hands side by side.
+
+    Two hands show at least eight strong finger ends (score 4.5 or more, not
+    cut, pointing within 35 degrees of the fingers' median direction) in two
+    groups across that direction, at least four in each, more than 2.5 digit
+    widths apart. Otherwise there is one group: all of `cands`. (The caller
+    keeps the split only when each group makes a hand of four digits or more.)
+
+    Returns
+    -------
+    list of list of TipCandidate
+        One or two groups, each in the order of `cands`.
+    """
+    strong = [c for c in cands if c.score >= 4.5 and not c.cut]
+    if len(strong) < 8:
+        return [cands]
+    # the fingers of both hands point about the same way (thumbs and stray ends do not)
+    mean_dir = np.median([c.direction for c in strong], axis=0)
+    mean_dir /= np.linalg.norm(mean_dir) + 1e-12
+    strong = [c for c in strong if _angle_between(c.direction, mean_dir) < 35.0]
+    if len(strong) < 8:
+        return [cands]
+    across = np.array([-mean_dir[1], mean_dir[0]])
+    lateral = np.sort([float(np.dot(c.tip, across)) for c in strong])
+    gaps = np.diff(lateral)
+    k = 3 + int(np.argmax(gaps[3 : len(gaps) - 3]))  # at least four ends on either side
+    ref_w = float(np.median([c.tip_width or c.width for c in strong]))
+    if gaps[k] <= 2.5 * ref_w:
+        return [cands]
+    cut = 0.5 * (lateral[k] + lateral[k + 1])
+    first = [c for c in cands if float(np.dot(c.tip, across)) < cut]
+    second = [c for c in cands if float(np.dot(c.tip, across)) >= cut]
+    return [first, second]
+
+
 def _names_with_a_gap(ang: np.ndarray, reach: np.ndarray | None = None) -> tuple[str, ...]:
     """Names of a thumb and three fingers, from their tips round the hand (thumb first).
 

@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 
 from .anatomy import DIGIT_WIDTH_MM, FINGERS, JOINTS
-from .axes import DigitAxis, TipCandidate, find_tips, identify_fingers, track_axis
+from .axes import DigitAxis, TipCandidate, find_tips, identify_fingers, split_hands, track_axis
 from .errors import NoHandFoundError
 from .hand import digit_mask
 from .io import Radiograph
@@ -137,11 +137,21 @@ class Measurement:
         return lengths_from_landmarks(self.landmarks_table(image), self.spacing_mm)
 
 
-def _find_fingers(pixels: np.ndarray, params: MeasureParams) -> tuple[Any, dict, str | None, float]:
+def _find_fingers(
+    pixels: np.ndarray, params: MeasureParams
+) -> tuple[Any, dict, str | None, float, int]:
+    """Mask, named fingertips, side, identity confidence and the number of hands seen."""
     hm = digit_mask(pixels, long_side=params.work_long_side)
     cands = find_tips(hm)
+    groups = split_hands(cands)
+    if len(groups) == 2:
+        # two hands on the film: the one with the better finger set is measured
+        sets = [identify_fingers(g) for g in groups]
+        if all(len(fingers) >= 4 for fingers, _, _ in sets):
+            fingers, side, conf = max(sets, key=lambda s: sum(c.score for c in s[0].values()))
+            return hm, fingers, side, conf, 2
     fingers, side, conf = identify_fingers(cands)
-    return hm, fingers, side, conf
+    return hm, fingers, side, conf, 1
 
 
 def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Measurement:
@@ -167,15 +177,15 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
     if pixels.ndim != 2 or min(pixels.shape) < 32:
         raise NoHandFoundError(f"the image is too small to hold a hand ({pixels.shape})")
     result = Measurement(spacing_mm=radiograph.spacing_mm)
-    hm, fingers, side, conf = _find_fingers(pixels, params)
+    hm, fingers, side, conf, hands = _find_fingers(pixels, params)
     quality = sum(c.score for c in fingers.values())
     if len(fingers) < 5 or quality < 5 * 5.0:
         # perhaps a negative (inverted) radiograph: the hand dark on a bright ground
-        hm_i, fingers_i, side_i, conf_i = _find_fingers(1.0 - pixels, params)
+        hm_i, fingers_i, side_i, conf_i, hands_i = _find_fingers(1.0 - pixels, params)
         quality_i = sum(c.score for c in fingers_i.values())
         if quality_i > 1.5 * quality and len(fingers_i) >= 4 and quality_i >= 4 * 5.0:
             pixels = 1.0 - pixels
-            hm, fingers, side, conf = hm_i, fingers_i, side_i, conf_i
+            hm, fingers, side, conf, hands = hm_i, fingers_i, side_i, conf_i, hands_i
             result.inverted = True
             result.issues.append(
                 Issue("warning", "inverted", "the image looks like a negative; it was inverted")
@@ -183,6 +193,14 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
     if len(fingers) < 2:
         raise NoHandFoundError(
             "no hand found: fewer than two finger-like shapes (is this a PA hand radiograph?)"
+        )
+    if hands == 2:
+        result.issues.append(
+            Issue(
+                "warning",
+                "two-hands",
+                f"the image holds two hands; only one ({side or 'side unknown'}) was measured",
+            )
         )
     file_side = radiograph.side
     result.side = file_side or side
