@@ -69,7 +69,7 @@ def draw_overlay(
         g = lengths[lengths.finger == finger].set_index("segment")
         segs = total_segments(finger)
         if g.empty:
-            lines.append(f"{finger}: -")
+            lines.append(f"{finger}: not measured (see issues.csv)")
             continue
         unit = "mm" if g["length_mm"].notna().any() else "px"
         col = "length_mm" if unit == "mm" else "length_px"
@@ -77,7 +77,10 @@ def draw_overlay(
         lines.append(f"{finger}: {vals} {unit}")
     y0 = 16
     for text in lines:
-        cv2.putText(canvas, text, (8, y0), font, 0.45, (0, 0, 0), 3, cv2.LINE_AA)
+        # a dark outline from the same thin glyphs shifted by a pixel (a thicker stroke would
+        # advance each glyph further and smear the outline to the right)
+        for dx, dy in ((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (1, 1), (-1, 1), (1, -1)):
+            cv2.putText(canvas, text, (8 + dx, y0 + dy), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
         cv2.putText(canvas, text, (8, y0), font, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
         y0 += 16
     ok, buf = cv2.imencode(".png", canvas)
