@@ -175,6 +175,41 @@ class TestAxes:
             on_bone = 150 + (pts[i, 0] - 20) * np.tan(ang)
             assert abs(pts[i, 1] - on_bone) < 2.0
 
+    @given(st.floats(-15, 15), st.floats(0.3, 0.36), st.sampled_from([-1, 1]))
+    @settings(max_examples=15, deadline=None)
+    def test_tracker_stays_near_the_midline_guide(self, degrees, offset, sign):
+        """Where the digit's midline is known, the track keeps within GUIDE_REACH widths of it."""
+        import cv2
+
+        from xrayjoints.axes import GUIDE_REACH
+
+        width = 60.0
+        img = np.full((420, 300), 0.5, np.float32)
+        ang = np.radians(degrees)
+        end = (int(150 + 380 * np.tan(ang)), 400)
+        cv2.line(img, (150, 20), end, 1.0, 14)  # the bone, followed without a guide
+        # a midline beside the bone (by `offset` widths), straight down, 250 px long
+        offset *= sign
+        guide = np.column_stack([np.arange(20.0, 270.0), np.full(250, 150 + offset * width)])
+        tip = np.array([20.0, 150 + offset * width])
+        pts, _ = track_axis(
+            img, tip, np.array([1.0, 0.0]), width, length=350, distal_margin=0, guide=guide
+        )
+        along = pts[(pts[:, 0] > 40) & (pts[:, 0] < 230)]
+        assert np.abs(along[:, 1] - guide[0, 1]).max() <= GUIDE_REACH * width + 1.0
+        # without the guide the same track goes to the bone, further from that line
+        free, _ = track_axis(img, tip, np.array([1.0, 0.0]), width, length=350, distal_margin=0)
+        i = int(np.argmin(np.abs(free[:, 0] - 220)))
+        assert abs(free[i, 1] - (150 + (free[i, 0] - 20) * np.tan(ang))) < 3.0
+
+    def test_free_length_stops_where_the_mask_widens(self):
+        from xrayjoints.axes import _free_length
+
+        half = np.r_[np.linspace(5, 10, 20), np.full(40, 10.0), np.full(30, 25.0)]
+        # the mask doubles at index 60; the last half width (10 points) is dropped
+        assert _free_length(half, 20.0) == 50
+        assert _free_length(np.full(30, 10.0), 20.0) == 20
+
 
 class TestJoints:
     def _profile(self, dips, *, n=900, width=100.0, pairs=()):

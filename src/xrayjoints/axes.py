@@ -58,6 +58,10 @@ class TipCandidate:
         The digit runs off the image: its tip is not in the picture.
     tip_width : float
         Width near the tip (where touching digits are still apart), working px.
+    free : int
+        Number of points of `path`, from the tip, along which the digit stands
+        alone in the mask (no wider than a digit): there the branch is the
+        digit's midline. 0 when the path is not a skeleton branch.
     """
 
     tip: np.ndarray
@@ -68,6 +72,7 @@ class TipCandidate:
     score: float = 0.0
     cut: bool = False
     tip_width: float = 0.0
+    free: int = 0
 
 
 @dataclass
@@ -168,11 +173,25 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
                 continue
             cand = _scored(ctx, tip, span / norm, width, tip_width, length, p)
             if cand is not None:
+                cand.free = _free_length(vals, tip_width)
                 cands.append(cand)
     extra = _contour_tips(ctx, cands)
     cands = _drop_fork_stems(cands, extra) + extra
     cands.sort(key=lambda c: -c.score)
     return cands
+
+
+def _free_length(half_widths: np.ndarray, tip_width: float) -> int:
+    """Points of a skeleton branch, from its tip, before the mask widens past one digit.
+
+    Where the digit meets the palm, a neighbour it touches, or the branch
+    point of the skeleton, the distance to the background grows; the branch
+    is the digit's midline only before that (less its last half width, where
+    the branch bends towards the junction).
+    """
+    wide = np.flatnonzero(2.0 * half_widths > 1.35 * max(tip_width, 1.0))
+    end = int(wide[0]) if len(wide) else len(half_widths)
+    return max(0, end - int(0.5 * tip_width))
 
 
 @dataclass
@@ -566,6 +585,10 @@ def _bilinear(img: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray
     return ndi.map_coordinates(img, [rows, cols], order=1, mode="nearest")
 
 
+#: How far (in digit widths) the bone track may stray from the soft tissue's midline.
+GUIDE_REACH = 0.2
+
+
 def track_axis(
     pixels: npt.NDArray[np.floating],
     tip: np.ndarray,
@@ -576,6 +599,7 @@ def track_axis(
     tracked: float | None = None,
     distal_margin: float = 0.9,
     step_widths: float = 0.06,
+    guide: np.ndarray | None = None,
 ) -> tuple[np.ndarray, int]:
     """Follow a digit's bones from the fingertip towards the palm.
 
@@ -599,6 +623,13 @@ def track_axis(
         The axis starts this many finger widths distal to `tip`.
     step_widths : float, optional
         Tracking step, in finger widths.
+    guide : ndarray, shape (K, 2), optional
+        The digit's midline from `tip` inwards, full resolution: the part of
+        its skeleton branch where it stands alone in the mask. As far as it
+        reaches, the track stays within :data:`GUIDE_REACH` widths of it. The
+        bones lie in the middle of the digit, so a track that drifts further
+        (a curved digit outrunning the track's direction, a neighbour's bone)
+        is pulled back.
 
     Returns
     -------
@@ -626,6 +657,8 @@ def track_axis(
     n_steps = int(length / step)
     n_tracked = int((length if tracked is None else tracked) / step)
     run = 0  # signed count of steps in a row that saw the bone well to the same side
+    g = np.asarray(guide, float) if guide is not None and len(guide) > 2 else None
+    g_at, lim = 0, GUIDE_REACH * width
     for i in range(n_steps):
         qr, qc = pr + step * dr, pc + step * dc
         if not (0 <= qr <= h - 1 and 0 <= qc <= w - 1):
@@ -639,6 +672,15 @@ def track_axis(
             pts.append((pr, pc))
             continue
         nr, nc = -dc, dr
+        # how far the track is from the digit's midline, as far as that is known
+        off = 0.0
+        if g is not None:
+            win = g[g_at : g_at + 24]
+            g_at += int(np.argmin((win[:, 0] - qr) ** 2 + (win[:, 1] - qc) ** 2))
+            if g_at >= len(g) - 1:
+                g = None
+            else:
+                off = (qr - g[g_at, 0]) * nr + (qc - g[g_at, 1]) * nc
         # three parallel profiles across the axis, summed (what follows is scale-free), in
         # one interpolation call
         rr = qr + grid_o * nr + grid_a * dr
@@ -660,6 +702,9 @@ def track_axis(
         cap = (0.5 if abs(run) >= 3 else 0.2) * step
         side = min(max(0.5 * shift, -cap), cap)
         qr, qc = qr + side * nr, qc + side * nc
+        if g is not None and abs(off + side) > lim:  # the bones lie in the digit's middle
+            pull = off + side - math.copysign(lim, off + side)
+            qr, qc = qr - pull * nr, qc - pull * nc
         mr, mc = qr - pr, qc - pc
         nm = math.hypot(mr, mc)
         if nm > 1e-9:

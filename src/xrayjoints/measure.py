@@ -259,8 +259,15 @@ def _measure_digit(
     landmarks: list[Landmark] = []
     reach = (6.5 if finger == "thumb" else 9.0) * width
     tracked = (3.5 if finger == "thumb" else 5.3) * width
+    guide = cand.path[: cand.free] / scale if cand.free > 2 else None
     pts, tip_index = track_axis(
-        pixels, cand.tip / scale, cand.direction, width, length=reach, tracked=tracked
+        pixels,
+        cand.tip / scale,
+        cand.direction,
+        width,
+        length=reach,
+        tracked=tracked,
+        guide=guide,
     )
     step = max(0.5, 0.01 * width)
     profile = sample_profile(pixels, pts, band=params.band * width, step=step)
