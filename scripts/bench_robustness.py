@@ -1,0 +1,186 @@
+#!/usr/bin/env python
+"""How the real-film figures hold up when the same films are turned, shifted, shrunk or faded.
+
+Usage::
+
+    python scripts/bench_robustness.py                    # every transform, ../shared/data/real
+    python scripts/bench_robustness.py --modes none,shift,rot10 --workers 2
+
+Every annotated radiograph of the shared real sets is transformed, and the
+manual points with it, then measured again. A method that generalises to
+films it has not seen should give about the same figures on a copy shifted by
+half a pixel or turned by a few degrees; a large drop points at a step that
+depends on chance (a threshold, a candidate's score) rather than on anatomy.
+Errors are in % of the finger's manual MCP->TUFT length for both sets (the
+millimetres of DHA do not survive a rescale); CMC is left out.
+
+Transforms:
+
+- ``none``: as stored.
+- ``shift``: half a pixel right and down (bilinear); ``blur``: Gaussian, sigma 1 px.
+- ``rotA`` (e.g. ``rot10``, ``rot-30``): turned by A degrees on a canvas filled with the
+  film's own border level; ``rotAfilm``: the same on a dark surround, so that the film's
+  edges and corners lie inside the image, as on a film scanned askew.
+- ``padF`` (e.g. ``pad1.6``): the film placed on a background F times its size (a small
+  hand on a large detector); ``half``: downscaled 2x.
+- ``lowcontrast``: the grey range compressed to a quarter, with noise; ``gamma``: gamma 2.2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import warnings
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pandas as pd
+
+from bench_accuracy import REAL_DEFAULT  # this script's folder is on sys.path
+from xrayjoints.errors import XrayJointsError
+from xrayjoints.io import Radiograph, load_radiograph
+from xrayjoints.measure import measure
+
+MODES = "none,shift,blur,rot5,rot-10,rot30,rot10film,pad1.6,half,lowcontrast,gamma".split(",")
+
+
+def _border_level(px: np.ndarray) -> float:
+    return float(np.median(np.r_[px[0], px[-1], px[:, 0], px[:, -1]]))
+
+
+def transform(
+    px: np.ndarray, x: np.ndarray, y: np.ndarray, mode: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The transformed image and the manual points (x, y) moved with it."""
+    h, w = px.shape
+    px = px.astype(np.float32)
+    if mode == "none":
+        pass
+    elif mode == "shift":
+        m = np.float32([[1, 0, 0.5], [0, 1, 0.5]])
+        px = cv2.warpAffine(px, m, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        x, y = x + 0.5, y + 0.5
+    elif mode == "blur":
+        px = cv2.GaussianBlur(px, (0, 0), 1.0)
+    elif mode.startswith("rot"):
+        film = mode.endswith("film")
+        ang = float(mode[3:].removesuffix("film"))
+        m = cv2.getRotationMatrix2D((w / 2, h / 2), ang, 1.0)
+        c, s = abs(m[0, 0]), abs(m[0, 1])
+        nw, nh = int(h * s + w * c), int(h * c + w * s)
+        m[0, 2] += nw / 2 - w / 2
+        m[1, 2] += nh / 2 - h / 2
+        fill = float(np.percentile(px, 1)) if film else _border_level(px)
+        px = cv2.warpAffine(px, m, (nw, nh), flags=cv2.INTER_LINEAR, borderValue=fill)
+        x, y = m[0, 0] * x + m[0, 1] * y + m[0, 2], m[1, 0] * x + m[1, 1] * y + m[1, 2]
+    elif mode.startswith("pad"):
+        f = float(mode[3:])
+        big_h, big_w = int(h * f), int(w * f)
+        y0, x0 = (big_h - h) // 2, (big_w - w) // 3
+        rng = np.random.default_rng(1)
+        big = _border_level(px) + rng.normal(0, 0.004, (big_h, big_w)).astype(np.float32)
+        big[y0 : y0 + h, x0 : x0 + w] = px
+        px, x, y = big, x + x0, y + y0
+    elif mode == "half":
+        px = cv2.resize(px, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+        x, y = (x + 0.5) / 2 - 0.5, (y + 0.5) / 2 - 0.5
+    elif mode == "lowcontrast":
+        rng = np.random.default_rng(0)
+        px = 0.35 + 0.25 * px + rng.normal(0, 0.01, px.shape).astype(np.float32)
+    elif mode == "gamma":
+        px = np.clip(px, 0, 1) ** 2.2
+    else:
+        raise ValueError(f"unknown transform {mode!r}")
+    return np.ascontiguousarray(px, dtype=np.float32), x, y
+
+
+def _one(job: tuple[str, str, str, str]) -> list[dict]:
+    """Errors of one transformed image, one row per manual landmark."""
+    root, name, key, mode = job
+    base = Path(root) / name
+    manual = pd.read_csv(base / "landmarks.csv")
+    manual = manual[(manual.image == key) & (manual.landmark != "CMC")]
+    rg = load_radiograph(base / "images" / key)
+    px, x, y = transform(
+        np.asarray(rg.pixels), manual.x.to_numpy(float), manual.y.to_numpy(float), mode
+    )
+    manual = manual.assign(x=x, y=y)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            det = measure(Radiograph(px, None, None, {})).landmarks_table(key)
+    except XrayJointsError:
+        det = pd.DataFrame(columns=["finger", "landmark", "x", "y"])
+    rows = []
+    for finger, g in manual.groupby("finger"):
+        g = g.set_index("landmark")
+        if not {"MCP", "TUFT"} <= set(g.index):
+            continue
+        length = float(np.hypot(*(g.loc["TUFT", ["x", "y"]] - g.loc["MCP", ["x", "y"]])))
+        d = det[det.finger == finger].set_index("landmark")
+        for lm, r in g.iterrows():
+            err = np.nan
+            if lm in d.index:
+                err = 100 * float(np.hypot(d.loc[lm, "x"] - r.x, d.loc[lm, "y"] - r.y)) / length
+            rows.append(
+                {
+                    "set": name,
+                    "image": key,
+                    "mode": mode,
+                    "finger": finger,
+                    "landmark": lm,
+                    "error_pct": err,
+                }
+            )
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument("--real", default=REAL_DEFAULT)
+    ap.add_argument("--modes", default=",".join(MODES), help="comma-separated transforms")
+    ap.add_argument("--workers", type=int, default=None, help="processes (default: every core)")
+    ap.add_argument("-o", "--output", help="write every landmark's error to this CSV")
+    args = ap.parse_args(argv)
+    root = Path(args.real)
+    sets = [n for n in ("dha", "rsna") if (root / n / "landmarks.csv").exists()]
+    if not sets:
+        print(f"no annotated real sets under {root}", file=sys.stderr)
+        return 2
+    modes = [m.strip() for m in args.modes.split(",") if m.strip()]
+    for m in modes:  # a typo is a usage error before the long run
+        try:
+            transform(np.zeros((8, 8), np.float32), np.zeros(1), np.zeros(1), m)
+        except ValueError as e:
+            print(e, file=sys.stderr)
+            return 2
+    jobs = [
+        (str(root), name, key, mode)
+        for mode in modes
+        for name in sets
+        for key in sorted(pd.read_csv(root / name / "landmarks.csv").image.unique())
+    ]
+    with ProcessPoolExecutor(args.workers) as ex:
+        rows = [r for res in ex.map(_one, jobs) for r in res]
+    df = pd.DataFrame(rows)
+    if args.output:
+        df.to_csv(args.output, index=False)
+    g = df.groupby(["mode", "set"], sort=False)["error_pct"]
+    table = pd.DataFrame(
+        {
+            "detected": g.apply(lambda e: e.notna().mean()),
+            "within_3pct": g.apply(lambda e: (e <= 3).mean()),
+            "median_pct": g.median(),
+        }
+    ).unstack("set")
+    print("share of manual landmarks (CMC left out); error in % of the finger's MCP->TUFT length")
+    print(table.round(3).to_string())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
