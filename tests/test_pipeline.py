@@ -454,4 +454,4 @@ def test_real_rsna_reaches_the_recorded_level(real_data):
     pct = 100 * err.error_px / err.set_index(["image", "finger"]).index.map(length).to_numpy()
     n_manual = presence.in_manual.sum()
     assert len(err) / n_manual >= 0.98
-    assert (pct <= 3).sum() / n_manual >= 0.65
+    assert (pct <= 3).sum() / n_manual >= 0.68
