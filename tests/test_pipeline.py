@@ -392,6 +392,25 @@ class TestMeasure:
         assert err.error_mm.median() < 1.0
         assert len(err) >= 20
 
+    def test_faint_soft_tissue_is_found_on_a_log_scale(self):
+        """A steep grey scale hides the soft tissue from the linear mask; the log one finds it."""
+        from xrayjoints.measure import _doubts, _measure_once
+
+        ph = make_phantom(111, preset="hard")
+        px = (np.clip(ph.pixels, 0, 1) ** 1.8).astype(np.float32)
+        rg = Radiograph(px, ph.spacing_mm, None, {})
+        linear = _measure_once(rg, px, MeasureParams(), log_scale=False)
+        assert _doubts(linear) > 0
+        m = measure(rg)
+        assert any(i.code == "faint-soft-tissue" for i in m.issues)
+        assert _doubts(m) < _doubts(linear)
+        truth = ph.landmarks.assign(image="a")
+        share = {}
+        for name, reading in (("linear", linear), ("final", m)):
+            err, pres = landmark_errors(reading.landmarks_table("a"), truth, {"a": ph.spacing_mm})
+            share[name] = (err.error_mm <= 2).sum() / pres.in_manual.sum()
+        assert share["linear"] < 0.3 < 0.7 < share["final"]
+
     def test_negative_is_inverted(self, phantom):
         m = measure(Radiograph(1 - phantom.pixels, SPACING, None, {}))
         assert m.inverted

@@ -25,6 +25,8 @@ __all__ = ["HandMask", "border_band", "digit_mask", "to_work"]
 
 #: Long side of the working image, pixels.
 WORK_LONG_SIDE = 512
+#: Offset of the log scale of :func:`digit_mask` (pixel values are 0..1).
+LOG_OFFSET = 0.02
 
 
 @dataclass
@@ -75,7 +77,9 @@ def border_band(shape: tuple[int, ...]) -> int:
     return max(2, round(0.015 * max(shape)))
 
 
-def digit_mask(pixels: npt.NDArray[np.floating], *, long_side: int = WORK_LONG_SIDE) -> HandMask:
+def digit_mask(
+    pixels: npt.NDArray[np.floating], *, long_side: int = WORK_LONG_SIDE, log_scale: bool = False
+) -> HandMask:
     """Mask of the digits, found by their width, at working resolution.
 
     Parameters
@@ -84,6 +88,11 @@ def digit_mask(pixels: npt.NDArray[np.floating], *, long_side: int = WORK_LONG_S
         Bone-bright image in 0..1.
     long_side : int, optional
         Long side of the working image.
+    log_scale : bool, optional
+        Take the top-hat of the log of the image (plus :data:`LOG_OFFSET`):
+        faint soft tissue on a dark ground then stands out as much as it does
+        on a well-exposed film, and a power-law grey scale becomes a linear one.
+        The working copy in the result stays linear.
 
     Returns
     -------
@@ -91,6 +100,8 @@ def digit_mask(pixels: npt.NDArray[np.floating], *, long_side: int = WORK_LONG_S
     """
     work, scale = to_work(pixels, long_side)
     smooth = cv2.GaussianBlur(work, (0, 0), 1.0)
+    if log_scale:
+        smooth = np.log(np.clip(smooth, 0.0, None) + LOG_OFFSET).astype(np.float32)
     n = max(work.shape)
     # the opening (what is wider than a finger) is smooth: compute it at a quarter of the
     # working resolution, where the disk is small, and bring it back up

@@ -138,10 +138,10 @@ class Measurement:
 
 
 def _find_fingers(
-    pixels: np.ndarray, params: MeasureParams
+    pixels: np.ndarray, params: MeasureParams, log_scale: bool = False
 ) -> tuple[Any, dict, str | None, float, int]:
     """Mask, named fingertips, side, identity confidence and the number of hands seen."""
-    hm = digit_mask(pixels, long_side=params.work_long_side)
+    hm = digit_mask(pixels, long_side=params.work_long_side, log_scale=log_scale)
     cands = find_tips(hm)
     groups = split_hands(cands)
     if len(groups) == 2:
@@ -176,12 +176,81 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
     pixels = np.asarray(radiograph.pixels, dtype=np.float32)
     if pixels.ndim != 2 or min(pixels.shape) < 32:
         raise NoHandFoundError(f"the image is too small to hold a hand ({pixels.shape})")
+    result = _measure_once(radiograph, pixels, params, log_scale=False)
+    if _doubts(result) > 0:
+        # faint soft tissue (a faded film, a steep grey scale) may have been lost from the
+        # digits' mask, leaving bones and markers: find the digits again on a log scale,
+        # where the soft tissue stands out, and keep whichever reading has fewer doubts
+        try:
+            again = _measure_once(radiograph, pixels, params, log_scale=True)
+        except NoHandFoundError:
+            again = None
+        if (
+            again is not None
+            and _doubts(again) < _doubts(result)
+            and _tips_in_the_open(again, pixels) <= _tips_in_the_open(result, pixels) + 0.1
+        ):
+            again.issues.insert(
+                0,
+                Issue(
+                    "warning",
+                    "faint-soft-tissue",
+                    "the digits were found on a logarithmic grey scale (faint soft tissue)",
+                ),
+            )
+            result = again
+    return result
+
+
+#: issues.csv codes that make a reading of an image doubtful, and how much
+_DOUBT = {
+    "finger-missing": 2.0,
+    "joints-not-found": 2.0,
+    "landmark-missing": 1.0,
+    "implausible-ratio": 1.0,
+    "uncertain-identity": 1.0,
+    "two-hands": 0.0,
+}
+
+
+def _doubts(m: Measurement) -> float:
+    """How doubtful a reading is: its warnings, weighted by what they cost the digits."""
+    return sum(_DOUBT.get(i.code, 0.0) for i in m.issues)
+
+
+def _tips_in_the_open(m: Measurement, pixels: np.ndarray) -> float:
+    """How bright it is just beyond the fingertips, relative to their tufts (0: background).
+
+    A fingertip ends in the open: the axis starts in the background, about
+    half a width beyond the skin. A reading whose "fingertips" lie in the palm
+    (the ends of metacarpals taken for digits) starts its axes in soft tissue.
+    The mean over the digits of (beyond - ground) / (tuft - ground), with the
+    image's 5th percentile as ground.
+    """
+    ground = float(np.percentile(pixels[::4, ::4], 5))
+    ratios = []
+    for finger, axis in m.axes.items():
+        tuft = next((lm for lm in m.landmarks if lm.finger == finger and lm.name == "TUFT"), None)
+        if tuft is None or not len(axis.points):
+            continue
+        r, c = np.clip(np.round(axis.points[0]).astype(int), 0, np.array(pixels.shape) - 1)
+        ty = int(np.clip(round(tuft.y), 0, pixels.shape[0] - 1))
+        tx = int(np.clip(round(tuft.x), 0, pixels.shape[1] - 1))
+        inside = float(pixels[ty, tx]) - ground
+        ratios.append((float(pixels[r, c]) - ground) / max(inside, 1e-3))
+    return float(np.mean(ratios)) if ratios else 1.0
+
+
+def _measure_once(
+    radiograph: Radiograph, pixels: np.ndarray, params: MeasureParams, *, log_scale: bool
+) -> Measurement:
+    """One reading of the image, with the digits' mask on a linear or a log grey scale."""
     result = Measurement(spacing_mm=radiograph.spacing_mm)
-    hm, fingers, side, conf, hands = _find_fingers(pixels, params)
+    hm, fingers, side, conf, hands = _find_fingers(pixels, params, log_scale)
     quality = sum(c.score for c in fingers.values())
     if len(fingers) < 5 or quality < 5 * 5.0:
         # perhaps a negative (inverted) radiograph: the hand dark on a bright ground
-        hm_i, fingers_i, side_i, conf_i, hands_i = _find_fingers(1.0 - pixels, params)
+        hm_i, fingers_i, side_i, conf_i, hands_i = _find_fingers(1.0 - pixels, params, log_scale)
         quality_i = sum(c.score for c in fingers_i.values())
         if quality_i > 1.5 * quality and len(fingers_i) >= 4 and quality_i >= 4 * 5.0:
             pixels = 1.0 - pixels
@@ -202,6 +271,8 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
                 f"the image holds two hands; only one ({side or 'side unknown'}) was measured",
             )
         )
+    result.meta["finger_set_score"] = float(sum(c.score for c in fingers.values()))
+    result.meta["identity_confidence"] = float(conf)
     file_side = radiograph.side
     result.side = file_side or side
     if file_side and side and file_side != side and conf > 0.6:
