@@ -409,7 +409,43 @@ class TestMeasure:
         for name, reading in (("linear", linear), ("final", m)):
             err, pres = landmark_errors(reading.landmarks_table("a"), truth, {"a": ph.spacing_mm})
             share[name] = (err.error_mm <= 2).sum() / pres.in_manual.sum()
-        assert share["linear"] < 0.3 < 0.7 < share["final"]
+        assert share["linear"] < 0.4 < 0.7 < share["final"]
+
+    def test_mottled_film_takes_its_threshold_from_the_soft_tissue(self, monkeypatch):
+        """Film mottle lifts the image-wide threshold over the soft tissue; the pulp fixes it."""
+        import cv2
+
+        import xrayjoints.measure as M
+        from xrayjoints.axes import find_tips
+
+        ph = make_phantom(0, preset="realistic")
+        rng = np.random.default_rng(0)
+        mottle = cv2.GaussianBlur(rng.normal(0, 1, ph.pixels.shape).astype(np.float32), (0, 0), 6)
+        px = np.clip(ph.pixels + 0.05 * mottle / mottle.std(), 0, 1).astype(np.float32)
+        hm = digit_mask(px)
+        level = M._soft_tissue_level(hm, identify_fingers(find_tips(hm))[0])
+        assert hm.threshold > M.SOFT_CEILING * level  # the statistics' threshold is too high
+        truth = ph.landmarks.assign(image="a")
+
+        def share(m):
+            err, pres = landmark_errors(m.landmarks_table("a"), truth, {"a": ph.spacing_mm})
+            return (err.error_mm <= 2).sum() / pres.in_manual.sum()
+
+        rg = Radiograph(px, ph.spacing_mm, None, {})
+        fixed = measure(rg)
+        monkeypatch.setattr(M, "SOFT_CEILING", np.inf)  # the image-wide threshold only
+        assert share(fixed) > 0.85 > 0.3 > share(measure(rg))
+
+    def test_soft_tissue_level_is_the_pulps_top_hat(self, phantom):
+        from xrayjoints.axes import find_tips
+        from xrayjoints.measure import _soft_tissue_level
+
+        hm = digit_mask(phantom.pixels)
+        fingers = identify_fingers(find_tips(hm))[0]
+        level = _soft_tissue_level(hm, fingers)
+        # above the mask's own threshold, below the bones' top-hat
+        assert hm.threshold < level < float(np.percentile(hm.tophat[hm.mask], 95))
+        assert _soft_tissue_level(hm, dict(list(fingers.items())[:2])) is None
 
     def test_negative_is_inverted(self, phantom):
         m = measure(Radiograph(1 - phantom.pixels, SPACING, None, {}))

@@ -45,6 +45,8 @@ class HandMask:
         Digits (soft tissue and narrow bones).
     threshold : float
         Top-hat level that separates soft tissue from background.
+    given : bool
+        Whether that level was given by the caller (not from the image's statistics).
     """
 
     scale: float
@@ -52,6 +54,7 @@ class HandMask:
     tophat: npt.NDArray[np.float32]
     mask: npt.NDArray[np.bool_]
     threshold: float
+    given: bool = False
 
 
 def to_work(
@@ -78,7 +81,11 @@ def border_band(shape: tuple[int, ...]) -> int:
 
 
 def digit_mask(
-    pixels: npt.NDArray[np.floating], *, long_side: int = WORK_LONG_SIDE, log_scale: bool = False
+    pixels: npt.NDArray[np.floating],
+    *,
+    long_side: int = WORK_LONG_SIDE,
+    log_scale: bool = False,
+    threshold: float | None = None,
 ) -> HandMask:
     """Mask of the digits, found by their width, at working resolution.
 
@@ -93,6 +100,9 @@ def digit_mask(
         faint soft tissue on a dark ground then stands out as much as it does
         on a well-exposed film, and a power-law grey scale becomes a linear one.
         The working copy in the result stays linear.
+    threshold : float, optional
+        The top-hat level that separates the digits from the ground. Default:
+        from the top-hat's statistics over the whole image.
 
     Returns
     -------
@@ -118,7 +128,9 @@ def digit_mask(
         otsu = float(threshold_otsu(tophat))
     except ValueError:
         otsu = med + 1e-3
-    threshold = max(med + 6.0 * mad, 0.2 * otsu)
+    given = threshold is not None
+    if threshold is None:
+        threshold = max(med + 6.0 * mad, 0.2 * otsu)
     mask = (tophat > threshold).astype(np.uint8)
     # drop what is thinner than a finger: film edges, letter strokes, noise
     r = max(2, round(0.006 * n))
@@ -144,4 +156,4 @@ def digit_mask(
     holes = np.setdiff1d(small, border)
     if len(holes):
         mask[np.isin(lab, holes)] = 1
-    return HandMask(scale, work, tophat, mask.astype(bool), threshold)
+    return HandMask(scale, work, tophat, mask.astype(bool), threshold, given)

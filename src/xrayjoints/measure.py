@@ -137,12 +137,48 @@ class Measurement:
         return lengths_from_landmarks(self.landmarks_table(image), self.spacing_mm)
 
 
+#: The mask's threshold may reach this share of the digits' soft-tissue level ...
+SOFT_CEILING = 0.65
+#: ... above it, it is set to this share.
+SOFT_SHARE = 0.35
+
+
+def _soft_tissue_level(hm: Any, fingers: dict[str, TipCandidate]) -> float | None:
+    """The top-hat of the digits' soft tissue: at their pulps, the median over the digits.
+
+    The first third of a width of each skeleton branch lies in the fingertip's
+    pulp, soft tissue without bone. None with fewer than three digits.
+    """
+    if len(fingers) < 3:
+        return None
+    levels = []
+    for c in fingers.values():
+        pts = c.path[: max(2, int(0.3 * c.width))]
+        r = np.clip(np.round(pts[:, 0]).astype(int), 0, hm.tophat.shape[0] - 1)
+        col = np.clip(np.round(pts[:, 1]).astype(int), 0, hm.tophat.shape[1] - 1)
+        levels.append(float(np.median(hm.tophat[r, col])))
+    level = float(np.median(levels))
+    return level if level > 1e-4 else None
+
+
 def _find_fingers(
     pixels: np.ndarray, params: MeasureParams, log_scale: bool = False
 ) -> tuple[Any, dict, str | None, float, int]:
     """Mask, named fingertips, side, identity confidence and the number of hands seen."""
     hm = digit_mask(pixels, long_side=params.work_long_side, log_scale=log_scale)
     cands = find_tips(hm)
+    level = None if log_scale else _soft_tissue_level(hm, identify_fingers(cands)[0])
+    if level is not None and hm.threshold > SOFT_CEILING * level:
+        # the image's statistics (a hand that fills the film, a mottled film) lift the
+        # threshold up to the digits' own soft tissue, and the mask keeps little more than
+        # the bones: take the mask again at a fixed share of the soft tissue's level
+        hm = digit_mask(
+            pixels,
+            long_side=params.work_long_side,
+            log_scale=log_scale,
+            threshold=SOFT_SHARE * level,
+        )
+        cands = find_tips(hm)
     groups = split_hands(cands)
     if len(groups) == 2:
         # two hands on the film: the one with the better finger set is measured
@@ -177,19 +213,24 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
     if pixels.ndim != 2 or min(pixels.shape) < 32:
         raise NoHandFoundError(f"the image is too small to hold a hand ({pixels.shape})")
     result = _measure_once(radiograph, pixels, params, log_scale=False)
-    if _doubts(result) > 0:
+    faint = bool(result.meta.get("soft_threshold"))
+    if _doubts(result) > 0 or faint:
         # faint soft tissue (a faded film, a steep grey scale) may have been lost from the
         # digits' mask, leaving bones and markers: find the digits again on a log scale,
-        # where the soft tissue stands out, and keep whichever reading has fewer doubts
+        # where the soft tissue stands out. That reading is kept when it has fewer doubts,
+        # or as few when the soft tissue was faint and its fingertips end more clearly in
+        # the background; never when its "fingertips" lie in the palm.
         try:
             again = _measure_once(radiograph, pixels, params, log_scale=True)
         except NoHandFoundError:
             again = None
-        if (
-            again is not None
-            and _doubts(again) < _doubts(result)
-            and _tips_in_the_open(again, pixels) <= _tips_in_the_open(result, pixels) + 0.1
-        ):
+        if again is not None:
+            open_1, open_2 = _tips_in_the_open(result, pixels), _tips_in_the_open(again, pixels)
+            fewer = _doubts(again) < _doubts(result) and open_2 <= open_1 + 0.1
+            clearer = faint and _doubts(again) == _doubts(result) and open_2 < open_1 - 0.05
+            if not (fewer or clearer):
+                again = None
+        if again is not None:
             again.issues.insert(
                 0,
                 Issue(
@@ -271,6 +312,7 @@ def _measure_once(
                 f"the image holds two hands; only one ({side or 'side unknown'}) was measured",
             )
         )
+    result.meta["soft_threshold"] = bool(hm.given)  # the mask's threshold came from the soft tissue
     result.meta["finger_set_score"] = float(sum(c.score for c in fingers.values()))
     result.meta["identity_confidence"] = float(conf)
     file_side = radiograph.side
