@@ -436,6 +436,26 @@ class TestMeasure:
         monkeypatch.setattr(M, "SOFT_CEILING", np.inf)  # the image-wide threshold only
         assert share(fixed) > 0.85 > 0.3 > share(measure(rg))
 
+    def test_fingertips_in_the_open(self, measured, phantom):
+        """Axes that start beyond the skin read as in the open; started in the palm, they do not."""
+        from copy import deepcopy
+
+        from xrayjoints.measure import _tips_in_the_open
+
+        px = np.asarray(phantom.pixels, np.float32)
+        assert _tips_in_the_open(measured, px) < 0.2
+        palm = deepcopy(measured)
+        for finger, axis in palm.axes.items():  # start each axis at its own MCP instead
+            mcp = next(lm for lm in palm.landmarks if lm.finger == finger and lm.name == "MCP")
+            axis.points[0] = (mcp.y, mcp.x)
+        assert _tips_in_the_open(palm, px) > 0.5
+        # a negative is judged as it was read
+        flipped = deepcopy(measured)
+        flipped.inverted = True
+        assert _tips_in_the_open(flipped, 1.0 - px) == pytest.approx(
+            _tips_in_the_open(measured, px)
+        )
+
     def test_soft_tissue_level_is_the_pulps_top_hat(self, phantom):
         from xrayjoints.axes import find_tips
         from xrayjoints.measure import _soft_tissue_level

@@ -585,7 +585,7 @@ def _bilinear(img: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray
     return ndi.map_coordinates(img, [rows, cols], order=1, mode="nearest")
 
 
-#: How far (in digit widths) the bone track may stray from the soft tissue's midline.
+#: How far (in digit widths) the bone track may stray from the digit's midline (its skeleton).
 GUIDE_REACH = 0.2
 
 

@@ -17,7 +17,7 @@ import pandas as pd
 from .anatomy import DIGIT_WIDTH_MM, FINGERS, JOINTS
 from .axes import DigitAxis, TipCandidate, find_tips, identify_fingers, split_hands, track_axis
 from .errors import NoHandFoundError
-from .hand import digit_mask
+from .hand import HandMask, digit_mask
 from .io import Radiograph
 from .joints import (
     Profile,
@@ -106,6 +106,9 @@ class Measurement:
         The tracked axes (for overlays).
     inverted : bool
         Whether the image was read as a negative and inverted.
+    meta : dict
+        Details of the reading; ``soft_threshold``: the digits' mask took its
+        threshold from their soft tissue (the image-wide one was too high).
     """
 
     landmarks: list[Landmark] = field(default_factory=list)
@@ -143,7 +146,7 @@ SOFT_CEILING = 0.65
 SOFT_SHARE = 0.35
 
 
-def _soft_tissue_level(hm: Any, fingers: dict[str, TipCandidate]) -> float | None:
+def _soft_tissue_level(hm: HandMask, fingers: dict[str, TipCandidate]) -> float | None:
     """The top-hat of the digits' soft tissue: at their pulps, the median over the digits.
 
     The first third of a width of each skeleton branch lies in the fingertip's
@@ -192,6 +195,12 @@ def _find_fingers(
 
 def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Measurement:
     """Measure the finger joints on one radiograph.
+
+    The image is read once with the digits' mask on a linear grey scale. A
+    reading with doubts (missing fingers or joints, implausible proportions,
+    uncertain identity) or one whose mask needed the soft tissue's own
+    threshold is read again on a log grey scale, and the second reading is
+    kept (with a ``faint-soft-tissue`` warning) when it is the clearer one.
 
     Parameters
     ----------
@@ -266,8 +275,11 @@ def _tips_in_the_open(m: Measurement, pixels: np.ndarray) -> float:
     half a width beyond the skin. A reading whose "fingertips" lie in the palm
     (the ends of metacarpals taken for digits) starts its axes in soft tissue.
     The mean over the digits of (beyond - ground) / (tuft - ground), with the
-    image's 5th percentile as ground.
+    image's 5th percentile as ground (of the image as read: inverted for a
+    negative).
     """
+    if m.inverted:
+        pixels = 1.0 - pixels
     ground = float(np.percentile(pixels[::4, ::4], 5))
     ratios = []
     for finger, axis in m.axes.items():
@@ -312,9 +324,8 @@ def _measure_once(
                 f"the image holds two hands; only one ({side or 'side unknown'}) was measured",
             )
         )
-    result.meta["soft_threshold"] = bool(hm.given)  # the mask's threshold came from the soft tissue
-    result.meta["finger_set_score"] = float(sum(c.score for c in fingers.values()))
-    result.meta["identity_confidence"] = float(conf)
+    # whether the mask's threshold came from the soft tissue (a faint reading)
+    result.meta["soft_threshold"] = bool(hm.given)
     file_side = radiograph.side
     result.side = file_side or side
     if file_side and side and file_side != side and conf > 0.6:
