@@ -511,8 +511,8 @@ def test_real_images_reach_the_recorded_level(real_data):
     err, presence = landmark_errors(pd.concat(parts), manual[manual.landmark != "CMC"], spacing)
     n_manual = presence.in_manual.sum()
     assert len(err) / n_manual >= 0.95
-    assert (err.error_mm <= 2).sum() / n_manual >= 0.78
-    assert err.error_mm.median() <= 1.2
+    assert (err.error_mm <= 2).sum() / n_manual >= 0.85
+    assert err.error_mm.median() <= 1.05
 
 
 def test_real_rsna_reaches_the_recorded_level(real_data):
