@@ -310,8 +310,14 @@ def _contour_tips(ctx: _TipContext, found: list[TipCandidate]) -> list[TipCandid
             path = tip + np.arange(0.0, nb.length, 1.0)[:, None] * nb.direction[None, :]
             cand = _scored(ctx, tip, nb.direction, ref_w, ref_w, nb.length, path)
             if cand is not None and not cand.cut:
+                # its direction and length are borrowed: it loses a tie with a skeleton end
+                cand.score -= CONTOUR_PENALTY
                 out.append(cand)
     return out
+
+
+#: Score an outline tip gives up against a skeleton end (it borrows direction and length).
+CONTOUR_PENALTY = 1.0
 
 
 def _drop_fork_stems(cands: list[TipCandidate], extra: list[TipCandidate]) -> list[TipCandidate]:
