@@ -436,6 +436,20 @@ class TestMeasure:
         monkeypatch.setattr(M, "SOFT_CEILING", np.inf)  # the image-wide threshold only
         assert share(fixed) > 0.85 > 0.3 > share(measure(rg))
 
+    def test_fingertip_just_short_of_a_film_edge_is_found(self, phantom, monkeypatch):
+        """A bright film edge 3 mm beyond a fingertip must not hide the finger."""
+        import xrayjoints.axes as A
+
+        lm = phantom.landmarks
+        tip = lm[(lm.finger == "middle") & (lm.landmark == "TIP")].iloc[0]
+        px = phantom.pixels.copy()
+        edge = int(tip.y) - round(3.0 / phantom.spacing_mm)  # 3 mm beyond the skin
+        px[max(0, edge - 30) : edge] = 0.9
+        rg = Radiograph(px, phantom.spacing_mm, None, {})
+        assert set(measure(rg).axes) == {"thumb", "index", "middle", "ring", "little"}
+        monkeypatch.setattr(A, "BEYOND_TIP", (0.9,))  # the background looked for further out
+        assert "middle" not in measure(rg).axes
+
     def test_fingertips_in_the_open(self, measured, phantom):
         """Axes that start beyond the skin read as in the open; started in the palm, they do not."""
         from copy import deepcopy

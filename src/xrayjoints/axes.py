@@ -232,7 +232,9 @@ def _scored(
     # reach past the background into a film edge)
     reach = min(width, tip_width) if tip_width >= 3 else width
     inside = _sample(ctx.work, tip + 0.5 * reach * direction)
-    beyond = _sample(ctx.work, tip - 0.9 * reach * direction)
+    # (the darkest of three points just beyond the skin: a bright film edge a little further
+    # out must not hide a fingertip)
+    beyond = min(_sample(ctx.work, tip - f * reach * direction) for f in BEYOND_TIP)
     tipness = (inside - beyond) / max(inside - ctx.ground, 1e-3)
     if cut:
         tipness = 0.5  # nothing to see beyond the border
@@ -240,6 +242,10 @@ def _scored(
         return None
     score = min(length / width, 2.5) + 2.0 * pointing + 2.0 * min(tipness, 1.0)
     return TipCandidate(tip, direction, width, length, path, score, cut=cut, tip_width=tip_width)
+
+
+#: Where, in digit widths beyond the skeleton's tip, a fingertip's background is looked for.
+BEYOND_TIP = (0.7, 0.8, 0.9)
 
 
 def _contour_tips(ctx: _TipContext, found: list[TipCandidate]) -> list[TipCandidate]:
