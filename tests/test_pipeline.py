@@ -202,6 +202,22 @@ class TestAxes:
         i = int(np.argmin(np.abs(free[:, 0] - 220)))
         assert abs(free[i, 1] - (150 + (free[i, 0] - 20) * np.tan(ang))) < 3.0
 
+    def test_base_gaps_across_the_hand(self):
+        """Bases one and two finger widths apart; a merged pair's branch gives no base."""
+        from xrayjoints.axes import TipCandidate, _base_gaps
+
+        def finger(col, width=20.0, tip_width=20.0):
+            path = np.column_stack([np.arange(100.0), np.full(100, col)])
+            return TipCandidate(
+                path[0], np.array([1.0, 0.0]), width, 100.0, path, 5.0, False, tip_width, free=80
+            )
+
+        across = np.array([0.0, 1.0])
+        gaps = _base_gaps([finger(0.0), finger(50.0), finger(75.0)], across)
+        np.testing.assert_allclose(gaps, [50.0, 25.0])
+        merged = finger(50.0, width=40.0)
+        assert _base_gaps([finger(0.0), merged, finger(75.0)], across) is None
+
     def test_free_length_stops_where_the_mask_widens(self):
         from xrayjoints.axes import _free_length
 

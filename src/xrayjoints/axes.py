@@ -442,7 +442,7 @@ def identify_fingers(
             order, ang = order[::-1], ang[::-1]
         if len(order) == 4:
             reach = np.array([-float(np.dot(c.tip, mean_dir)) for c in order]) / ref_w
-            names = _names_with_a_gap(ang, reach)
+            names = _names_with_a_gap(ang, reach, _base_gaps(order[1:], perp))
         else:
             names = FINGERS[: len(order)]
         confidence = min(1.0, abs(t_last - t_first) / 20.0)
@@ -505,12 +505,31 @@ def split_hands(cands: list[TipCandidate]) -> list[list[TipCandidate]]:
     return [first, second]
 
 
-def _names_with_a_gap(ang: np.ndarray, reach: np.ndarray | None = None) -> tuple[str, ...]:
+def _base_gaps(fingers: list[TipCandidate], across: np.ndarray) -> np.ndarray | None:
+    """Spacing of three fingers' bases across the hand, or None when a base is unknown.
+
+    A finger's base is where its skeleton branch stops being the digit's own
+    midline (the web, where the mask widens): the bases of neighbouring fingers
+    lie about one finger width apart however the fingers splay, so a missing
+    finger leaves a gap twice as wide there.
+    """
+    # (not for a pair of digits merged in the mask: its branch stops where the pair merges)
+    if any(c.free < 2 * c.tip_width or c.width > 1.25 * c.tip_width for c in fingers):
+        return None
+    at = [float(np.dot(c.path[c.free - 1], across)) for c in fingers]
+    return np.abs(np.diff(at))
+
+
+def _names_with_a_gap(
+    ang: np.ndarray, reach: np.ndarray | None = None, base_gaps: np.ndarray | None = None
+) -> tuple[str, ...]:
     """Names of a thumb and three fingers, from their tips round the hand (thumb first).
 
     The fingers' tips lie at about even angles round the hand; where one of
     the gaps between the three is about twice the other, the middle or ring
     finger is missing there (hidden, merged with a neighbour or amputated).
+    The fingers' bases (`base_gaps`, from :func:`_base_gaps`) tell this
+    better than their tips, which splay, and are used when they are known.
     Otherwise the middle finger, the longest, tells: when the tips' `reach`
     (how far each one lies along the fingers' direction, in finger widths)
     falls steadily away from the thumb, the first finger is the middle one
@@ -524,8 +543,12 @@ def _names_with_a_gap(ang: np.ndarray, reach: np.ndarray | None = None) -> tuple
     ('thumb', 'index', 'ring', 'little')
     >>> _names_with_a_gap(np.array([-60.0, -20.0, 0.0, 20.0]), np.array([0.0, 3.0, 2.4, 1.0]))
     ('thumb', 'middle', 'ring', 'little')
+    >>> _names_with_a_gap(np.array([-60.0, -20.0, 8.0, 30.0]), None, np.array([60.0, 30.0]))
+    ('thumb', 'index', 'ring', 'little')
     """
     g1, g2 = abs(float(ang[2] - ang[1])), abs(float(ang[3] - ang[2]))
+    if base_gaps is not None:
+        g1, g2 = float(base_gaps[0]), float(base_gaps[1])
     if g1 > 1.6 * g2:
         return ("thumb", "index", "ring", "little")
     if g2 > 1.6 * g1:
