@@ -508,15 +508,20 @@ def split_hands(cands: list[TipCandidate]) -> list[list[TipCandidate]]:
 def _base_gaps(fingers: list[TipCandidate], across: np.ndarray) -> np.ndarray | None:
     """Spacing of three fingers' bases across the hand, or None when a base is unknown.
 
-    A finger's base is where its skeleton branch stops being the digit's own
-    midline (the web, where the mask widens): the bases of neighbouring fingers
-    lie about one finger width apart however the fingers splay, so a missing
-    finger leaves a gap twice as wide there.
+    A finger's base is the proximal half of the part of its skeleton branch
+    that is the digit's own midline (up to the web, where the mask widens):
+    the bases of neighbouring fingers lie about one finger width apart however
+    the fingers splay, so a missing finger leaves a gap twice as wide there.
     """
     # (not for a pair of digits merged in the mask: its branch stops where the pair merges)
     if any(c.free < 2 * c.tip_width or c.width > 1.25 * c.tip_width for c in fingers):
         return None
-    at = [float(np.dot(c.path[c.free - 1], across)) for c in fingers]
+    # across the hand, the median over the proximal half of the free branch (its very end
+    # may already bend towards the junction)
+    at = [
+        float(np.median(c.path[c.free // 2 : max(c.free // 2 + 1, (9 * c.free) // 10)] @ across))
+        for c in fingers
+    ]
     return np.abs(np.diff(at))
 
 
