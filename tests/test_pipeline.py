@@ -466,6 +466,41 @@ class TestMeasure:
         monkeypatch.setattr(A, "BEYOND_TIP", (0.9,))  # the background looked for further out
         assert "middle" not in measure(rg).axes
 
+    def test_film_inside_a_dark_surround_keeps_its_texture_out(self, phantom, monkeypatch):
+        """A mottled film on a wider black ground: its texture must not pass the threshold."""
+        import cv2
+
+        import xrayjoints.hand as H
+
+        rng = np.random.default_rng(0)
+        mottle = cv2.GaussianBlur(
+            rng.normal(0, 1, phantom.pixels.shape).astype(np.float32), (0, 0), 6
+        )
+        film = np.clip(0.12 + phantom.pixels + 0.04 * mottle / mottle.std(), 0, 1)
+        h, w = film.shape
+        big = np.zeros((int(1.7 * h), int(1.7 * w)), np.float32)
+        y0, x0 = (big.shape[0] - h) // 2, (big.shape[1] - w) // 2
+        big[y0 : y0 + h, x0 : x0 + w] = film
+        found = H.film_region(H.to_work(big)[0])
+        assert found is not None and abs(found.mean() - 1 / 1.7**2) < 0.05
+        truth = phantom.landmarks.assign(x=phantom.landmarks.x + x0, y=phantom.landmarks.y + y0)
+
+        def share():
+            m = measure(Radiograph(big, phantom.spacing_mm, None, {}))
+            err, pres = landmark_errors(
+                m.landmarks_table("a"), truth.assign(image="a"), {"a": phantom.spacing_mm}
+            )
+            return (err.error_mm <= 2).sum() / pres.in_manual.sum()
+
+        assert share() > 0.5
+        monkeypatch.setattr(H, "FILM_SHARE", 0.0)  # the whole image's statistics only
+        assert share() < 0.1
+
+    def test_no_film_is_seen_round_a_hand_on_a_dark_ground(self, phantom):
+        from xrayjoints.hand import film_region, to_work
+
+        assert film_region(to_work(phantom.pixels)[0]) is None
+
     def test_fingertips_in_the_open(self, measured, phantom):
         """Axes that start beyond the skin read as in the open; started in the palm, they do not."""
         from copy import deepcopy

@@ -21,7 +21,7 @@ import numpy as np
 import numpy.typing as npt
 from skimage.filters import threshold_otsu
 
-__all__ = ["HandMask", "border_band", "digit_mask", "to_work"]
+__all__ = ["HandMask", "border_band", "digit_mask", "film_region", "to_work"]
 
 #: Long side of the working image, pixels.
 WORK_LONG_SIDE = 512
@@ -80,6 +80,50 @@ def border_band(shape: tuple[int, ...]) -> int:
     return max(2, round(0.015 * max(shape)))
 
 
+def film_region(work: npt.NDArray[np.floating]) -> npt.NDArray[np.bool_] | None:
+    """The film, when it lies inside the image on a darker surround (a scanned film).
+
+    The surround is what is connected to the image's border and about as dark
+    as the border itself. When what is left is one nearly convex shape (a
+    film's rectangle, not the outline of a hand on a dark ground), that
+    shape's convex hull is the film.
+
+    Returns
+    -------
+    ndarray of bool or None
+        The film (True inside), or None when no surround is seen.
+    """
+    v = cv2.GaussianBlur(np.asarray(work, np.float32), (0, 0), max(0.5, 0.004 * max(work.shape)))
+    ground = float(np.median(np.concatenate([v[0], v[-1], v[:, 0], v[:, -1]])))
+    top = float(np.percentile(v, 99))
+    if top - ground < 1e-3:
+        return None
+    dark = (v < ground + 0.12 * (top - ground)).astype(np.uint8)
+    _n, lab = cv2.connectedComponents(dark, connectivity=4)
+    touching = np.unique(np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]]))
+    surround = np.isin(lab, touching[touching > 0])
+    if surround.mean() < 0.03:
+        return None
+    n_lab, lab, stats, _ = cv2.connectedComponentsWithStats(
+        (~surround).astype(np.uint8), connectivity=4
+    )
+    if n_lab < 2:
+        return None
+    big = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    hull = cv2.convexHull(cv2.findNonZero((lab == big).astype(np.uint8)))
+    film = np.zeros(work.shape, np.uint8)
+    cv2.fillPoly(film, [hull], 1)
+    if float(stats[big, cv2.CC_STAT_AREA]) / max(float(film.sum()), 1.0) < FILM_SOLIDITY:
+        return None  # a hand's outline on the ground, not a film's edge
+    return film.astype(bool)
+
+
+#: What the dark surround leaves is a film when it fills this share of its convex hull.
+FILM_SOLIDITY = 0.93
+#: The mask's threshold is at least this share of the film's texture level.
+FILM_SHARE = 0.5
+
+
 def digit_mask(
     pixels: npt.NDArray[np.floating],
     *,
@@ -102,7 +146,9 @@ def digit_mask(
         The working copy in the result stays linear.
     threshold : float, optional
         The top-hat level that separates the digits from the ground. Default:
-        from the top-hat's statistics over the whole image.
+        from the top-hat's statistics over the whole image (median + 6 MAD,
+        at least a fifth of Otsu's level), and, for a film inside a dark
+        surround (:func:`film_region`), at least half its texture's level.
 
     Returns
     -------
@@ -131,6 +177,21 @@ def digit_mask(
     given = threshold is not None
     if threshold is None:
         threshold = max(med + 6.0 * mad, 0.2 * otsu)
+        # a film scanned askew or small on a large detector: the dark surround pulls the
+        # statistics towards zero, and the film's own texture would pass; the threshold
+        # keeps at least half of that texture's level (median + 2 MAD inside the film)
+        film = film_region(quarter)  # (a quarter of the working size is plenty, and fast)
+        if film is not None:
+            film = cv2.resize(
+                film.astype(np.uint8),
+                (work.shape[1], work.shape[0]),
+                interpolation=cv2.INTER_NEAREST,
+            ).astype(bool)
+        if film is not None and film.mean() > 0.15:
+            inside = tophat[film]
+            med_f = float(np.median(inside))
+            mad_f = float(np.median(np.abs(inside - med_f))) + 1e-4
+            threshold = max(threshold, FILM_SHARE * (med_f + 2.0 * mad_f))
     mask = (tophat > threshold).astype(np.uint8)
     # drop what is thinner than a finger: film edges, letter strokes, noise
     r = max(2, round(0.006 * n))
