@@ -166,11 +166,12 @@ def _soft_tissue_level(hm: HandMask, fingers: dict[str, TipCandidate]) -> float 
 
 def _find_fingers(
     pixels: np.ndarray, params: MeasureParams, log_scale: bool = False
-) -> tuple[Any, dict, str | None, float, int]:
+) -> tuple[HandMask, dict, str | None, float, int]:
     """Mask, named fingertips, side, identity confidence and the number of hands seen."""
     hm = digit_mask(pixels, long_side=params.work_long_side, log_scale=log_scale)
     cands = find_tips(hm)
-    level = None if log_scale else _soft_tissue_level(hm, identify_fingers(cands)[0])
+    named = identify_fingers(cands)
+    level = None if log_scale else _soft_tissue_level(hm, named[0])
     if level is not None and hm.threshold > SOFT_CEILING * level:
         # the image's statistics (a hand that fills the film, a mottled film) lift the
         # threshold up to the digits' own soft tissue, and the mask keeps little more than
@@ -182,6 +183,7 @@ def _find_fingers(
             threshold=SOFT_SHARE * level,
         )
         cands = find_tips(hm)
+        named = identify_fingers(cands)
     groups = split_hands(cands)
     if len(groups) == 2:
         # two hands on the film: the one with the better finger set is measured
@@ -189,7 +191,7 @@ def _find_fingers(
         if all(len(fingers) >= 4 for fingers, _, _ in sets):
             fingers, side, conf = max(sets, key=lambda s: sum(c.score for c in s[0].values()))
             return hm, fingers, side, conf, 2
-    fingers, side, conf = identify_fingers(cands)
+    fingers, side, conf = named
     return hm, fingers, side, conf, 1
 
 
