@@ -124,6 +124,12 @@ FILM_SOLIDITY = 0.93
 FILM_SHARE = 0.5
 
 
+def _median_mad(values: npt.NDArray[np.floating]) -> tuple[float, float]:
+    """Median and median absolute deviation (plus a small floor) of the values."""
+    med = float(np.median(values))
+    return med, float(np.median(np.abs(values - med))) + 1e-4
+
+
 def digit_mask(
     pixels: npt.NDArray[np.floating],
     *,
@@ -167,15 +173,14 @@ def digit_mask(
     opened = cv2.morphologyEx(quarter, cv2.MORPH_OPEN, disk)
     opened = cv2.resize(opened, (work.shape[1], work.shape[0]), interpolation=cv2.INTER_LINEAR)
     tophat = np.clip(smooth - opened, 0, None)
-    # background of the top-hat: near zero, its spread is the noise
-    med = float(np.median(tophat))
-    mad = float(np.median(np.abs(tophat - med))) + 1e-4
-    try:
-        otsu = float(threshold_otsu(tophat))
-    except ValueError:
-        otsu = med + 1e-3
     given = threshold is not None
     if threshold is None:
+        # background of the top-hat: near zero, its spread is the noise
+        med, mad = _median_mad(tophat)
+        try:
+            otsu = float(threshold_otsu(tophat))
+        except ValueError:
+            otsu = med + 1e-3
         threshold = max(med + 6.0 * mad, 0.2 * otsu)
         # a film scanned askew or small on a large detector: the dark surround pulls the
         # statistics towards zero, and the film's own texture would pass; the threshold
@@ -188,9 +193,7 @@ def digit_mask(
                 interpolation=cv2.INTER_NEAREST,
             ).astype(bool)
         if film is not None and film.mean() > 0.15:
-            inside = tophat[film]
-            med_f = float(np.median(inside))
-            mad_f = float(np.median(np.abs(inside - med_f))) + 1e-4
+            med_f, mad_f = _median_mad(tophat[film])
             threshold = max(threshold, FILM_SHARE * (med_f + 2.0 * mad_f))
     mask = (tophat > threshold).astype(np.uint8)
     # drop what is thinner than a finger: film edges, letter strokes, noise

@@ -254,14 +254,13 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
     return result
 
 
-#: issues.csv codes that make a reading of an image doubtful, and how much
+#: issues.csv codes that make a reading of an image doubtful, and how much (others: none)
 _DOUBT = {
     "finger-missing": 2.0,
     "joints-not-found": 2.0,
     "landmark-missing": 1.0,
     "implausible-ratio": 1.0,
     "uncertain-identity": 1.0,
-    "two-hands": 0.0,
 }
 
 
