@@ -255,6 +255,32 @@ class TestJoints:
         found = locate_landmarks(prof, "middle", 100.0, tip_index=70)
         assert found.positions["PIP"] == pytest.approx(450, abs=1.5)
 
+    @staticmethod
+    def _shaped(dips):
+        """The same digit with dips of given (position, sigma, depth)."""
+        n = 900
+        s = np.arange(n, dtype=float)
+        v = np.full(n, 0.1)
+        v[60:] = 0.35
+        v[85:] = 0.6
+        v += np.where(s > 85, 0.0003 * (s - 85), 0)
+        for d, sig, depth in dips:
+            v -= depth * np.exp(-0.5 * ((s - d) / sig) ** 2)
+        return Profile(s, v, np.column_stack([s, np.zeros(n)]))
+
+    def test_broad_shallow_joint_behind_a_thin_deep_physis(self):
+        # DHA 3167's ring PIP: the physis line is three times deeper than the joint space
+        # 0.22 widths proximal to it, but the joint space is broader
+        prof = self._shaped([(180, 2, 0.25), (428, 1.2, 0.3), (450, 3.5, 0.1), (730, 2, 0.25)])
+        found = locate_landmarks(prof, "middle", 100.0, tip_index=70)
+        assert found.positions["PIP"] == pytest.approx(450, abs=1.5)
+
+    def test_thin_shallow_dip_behind_a_broad_joint_is_not_taken(self):
+        # the same strength ratio, but the proximal dip is the thinner one: texture, not a joint
+        prof = self._shaped([(180, 2, 0.25), (450, 3.5, 0.25), (478, 1.0, 0.08), (730, 2, 0.25)])
+        found = locate_landmarks(prof, "middle", 100.0, tip_index=70)
+        assert found.positions["PIP"] == pytest.approx(450, abs=1.5)
+
     def test_impossible_proportions_are_not_reported(self):
         # the MCP's dip unseen: a dip 0.2 widths proximal to the PIP would give J1/J = 0.05
         prof, _w = self._profile([180, 450, 470])

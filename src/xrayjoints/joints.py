@@ -301,7 +301,7 @@ def locate_landmarks(
         out.warnings.append(("joints-not-found", f"no plausible joint spacing on the {finger}"))
         return out
     picked = list(best)
-    picked = _resolve_growth_plates(picked, cand, strength, s, width, finger)
+    picked = _resolve_growth_plates(picked, cand, strength, _breadth(dips, cand), s, width, finger)
     names = list(joints)
     seg = np.diff([s_tip, *[s[i] for i in picked]])
     rel = seg[::-1] / seg.sum()
@@ -342,12 +342,31 @@ IMPOSSIBLE_Z = 6.0
 
 #: A dip counts as the partner of a chosen joint when at least this strong relative to it.
 PAIR_RATIO = 0.4
+#: ... or, proximal to a chosen dip and broader than it, at least this strong: a joint space is
+#: broad and can be shallower than the thin dark line of the physis distal to it.
+PAIR_RATIO_BROAD = 0.25
+
+
+def _breadth(dips: np.ndarray, cand: list[int]) -> dict[int, float]:
+    """Width (in samples) of each candidate dip where it is deeper than half its depth."""
+    out = {}
+    for i in cand:
+        deep = dips > 0.5 * dips[i]
+        a = i
+        while a > 0 and deep[a - 1]:
+            a -= 1
+        b = i
+        while b < len(dips) - 1 and deep[b + 1]:
+            b += 1
+        out[i] = float(b - a + 1)
+    return out
 
 
 def _resolve_growth_plates(
     picked: list[int],
     cand: list[int],
     strength: dict[int, float],
+    breadth: dict[int, float],
     s: np.ndarray,
     width: float,
     finger: str,
@@ -363,9 +382,20 @@ def _resolve_growth_plates(
     out = list(picked)
     near_lo, near_hi = 0.08 * width, 0.4 * width
     for k, i in enumerate(out):
-        partner = [c for c in cand if strength[c] >= PAIR_RATIO * strength[i]]
-        prox = [c for c in partner if near_lo <= s[c] - s[i] <= near_hi]
-        dist = [c for c in partner if near_lo <= s[i] - s[c] <= near_hi]
+        prox = [
+            c
+            for c in cand
+            if near_lo <= s[c] - s[i] <= near_hi
+            and (
+                strength[c] >= PAIR_RATIO * strength[i]
+                or (strength[c] >= PAIR_RATIO_BROAD * strength[i] and breadth[c] > breadth[i])
+            )
+        ]
+        dist = [
+            c
+            for c in cand
+            if strength[c] >= PAIR_RATIO * strength[i] and near_lo <= s[i] - s[c] <= near_hi
+        ]
         nxt = out[k + 1] if k + 1 < len(out) else None
         prox = [c for c in prox if nxt is None or s[c] < s[nxt] - 0.12 * width]
         if prox and not dist:
