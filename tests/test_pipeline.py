@@ -145,6 +145,31 @@ class TestAxes:
         assert all(c is not fake for c in found.values())
         assert set(found) == {"thumb", "index", "middle", "ring"}
 
+    @pytest.mark.parametrize("narrowest", [None, 0.0])
+    def test_a_narrow_band_is_not_a_digit(self, monkeypatch, narrowest):
+        """A scanner's bright band beside the hand (a third of a finger wide) is no little."""
+        from dataclasses import replace
+
+        from xrayjoints import axes
+
+        if narrowest is not None:  # without the rule, the band is taken: the test can fail
+            monkeypatch.setattr(axes, "NARROWEST", narrowest)
+        hm = digit_mask(self._silhouette(False), long_side=512)
+        cands = find_tips(hm)
+        fingers, _, _ = identify_fingers(cands)
+        little = fingers["little"]
+        rest = [c for c in cands if c is not little]
+        band = replace(
+            little,
+            tip=little.tip + np.array([-40.0, -20.0]),
+            width=0.35 * little.width,
+            tip_width=0.35 * (little.tip_width or little.width),
+            score=max(c.score for c in fingers.values()) + 0.5,  # a long, bright end
+        )
+        found, _, _ = identify_fingers([*rest, band])
+        taken = any(c is band for c in found.values())
+        assert taken == (narrowest is not None)
+
     @given(st.integers(0, 2**32 - 1))
     @settings(max_examples=25, deadline=None)
     def test_bilinear_agrees_with_scipy(self, seed):
@@ -433,6 +458,16 @@ class TestMeasure:
             )
         assert err.error_mm.median() < 1.0
         assert len(err) >= 20
+
+    def test_a_cut_finger_makes_a_reading_doubtful(self):
+        """A digit running off the image (perhaps a film's band, not a finger) is a doubt."""
+        from xrayjoints.measure import Issue, Measurement, _doubts
+
+        m = Measurement(spacing_mm=None)
+        assert _doubts(m) == 0
+        m.issues.append(Issue("warning", "finger-cut", "the little runs off the image"))
+        m.issues.append(Issue("warning", "side-mismatch", "not a doubt about the digits"))
+        assert _doubts(m) == 1.0
 
     def test_faint_soft_tissue_is_found_on_a_log_scale(self):
         """A steep grey scale hides the soft tissue from the linear mask; the log one finds it."""

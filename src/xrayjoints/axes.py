@@ -592,7 +592,11 @@ def _best_set_of(cands: list[TipCandidate], size: int) -> tuple[list[TipCandidat
         min_gap = gap[combos[:, ii], combos[:, jj]].min(axis=1)
     else:
         min_gap = np.full(len(combos), np.inf)
-    ok = min_gap >= 0.7 * np.median(w, axis=1)
+    # the tips stand apart, and none is much narrower than the others' median (a little
+    # finger's tip is at least 0.6 of it; a film's edge or a scanner's band can be far less)
+    ok = (min_gap >= 0.7 * np.median(w, axis=1)) & (
+        w.min(axis=1) >= NARROWEST * np.median(w, axis=1)
+    )
     d = dirs[combos]  # (C, k, 2)
     med = np.median(d, axis=1, keepdims=True)
     norms = np.linalg.norm(d, axis=2) * np.linalg.norm(med, axis=2) + 1e-12
@@ -609,6 +613,10 @@ def _best_set_of(cands: list[TipCandidate], size: int) -> tuple[list[TipCandidat
     if not np.isfinite(total[best]):
         return [], -math.inf
     return [cands[i] for i in combos[best]], float(total[best])
+
+
+#: No digit's tip is narrower than this share of the median tip width of its set.
+NARROWEST = 0.45
 
 
 def _bilinear(img: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:

@@ -261,6 +261,7 @@ _DOUBT = {
     "landmark-missing": 1.0,
     "implausible-ratio": 1.0,
     "uncertain-identity": 1.0,
+    "finger-cut": 1.0,
 }
 
 
