@@ -306,6 +306,34 @@ class TestJoints:
         found = locate_landmarks(prof, "middle", 100.0, tip_index=70)
         assert found.positions["PIP"] == pytest.approx(450, abs=1.5)
 
+    @pytest.mark.parametrize("angle", [0.0, 8.0, 20.0])
+    def test_tuft_on_the_distal_phalanx_own_line(self, angle):
+        """An axis running straight on past a turned distal phalanx: its tip is found again."""
+        import math
+
+        import cv2
+
+        from xrayjoints.joints import tuft_on_bone_line
+
+        width, length = 80.0, 100.0
+        img = np.full((400, 400), 0.1, np.float32)
+        joint = np.array([300.0, 200.0])
+        u = np.array([-math.cos(math.radians(angle)), math.sin(math.radians(angle))])
+        end = joint + length * u
+        cv2.ellipse(img, (200, 250), (56, 190), 0, 0, 360, 0.3, -1)  # the soft tissue
+        e = (round(end[1]), round(end[0]))
+        cv2.line(img, (200, 300), e, 0.7, round(0.4 * width))  # the phalanx, round-ended
+        cv2.circle(img, e, round(0.2 * width), 0.7, -1)
+        img = cv2.GaussianBlur(img, (0, 0), 1.5)
+        tip = end + 0.2 * width * u
+        # the tuft as found on a straight axis, 90 px up from the joint (off the bone's side)
+        got = tuft_on_bone_line(img, joint, joint + np.array([-90.0, 0.0]), width)
+        if angle < 6.0:  # along the bone already: nothing to re-aim
+            assert got is None
+        else:
+            assert got is not None
+            assert np.hypot(*(got - tip)) < 3.0
+
     def test_impossible_proportions_are_not_reported(self):
         # the MCP's dip unseen: a dip 0.2 widths proximal to the PIP would give J1/J = 0.05
         prof, _w = self._profile([180, 450, 470])

@@ -505,6 +505,118 @@ def centre_on_bone(
     return p + off * normal
 
 
+#: The distal phalanx's own line replaces the axis for TUFT when they differ by this much (deg).
+TUFT_REAIM_DEG = 6.0
+#: ... and when the bone's middle lies on a line to within this share of a width (RMS).
+TUFT_LINE_SCATTER = 0.015
+
+
+def _bone_line(
+    pixels: npt.NDArray[np.floating],
+    origin: np.ndarray,
+    t: np.ndarray,
+    length: float,
+    width: float,
+) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """A bone's midline from its middle on profiles across `t`, 0.3-0.75 of `length` on.
+
+    Returns its direction (a unit vector near `t`), its point halfway along
+    `length`, and the RMS scatter of the middles about it; None when fewer
+    than five profiles show the bone's edges.
+    """
+    normal = np.array([-t[1], t[0]])
+    offs = np.linspace(-BONE_SEARCH * width, BONE_SEARCH * width, 61)
+    at, centre = [], []
+    for f in np.linspace(0.3, 0.75, 7):
+        q = origin + f * length * t
+        prof = ndi.map_coordinates(
+            pixels, [q[0] + offs * normal[0], q[1] + offs * normal[1]], order=1, mode="nearest"
+        )
+        c = bone_centre(prof, offs, width)
+        if c is not None:
+            at.append(f * length)
+            centre.append(c)
+    if len(at) < 5:
+        return None
+    x, y = np.asarray(at), np.asarray(centre)
+    slope, icpt = np.polyfit(x, y, 1)
+    scatter = float(np.sqrt(np.mean((y - (icpt + slope * x)) ** 2)))
+    u = t + slope * normal
+    u = u / float(np.hypot(*u))
+    mid = origin + 0.5 * length * t + (icpt + slope * 0.5 * length) * normal
+    return u, mid, scatter
+
+
+def tuft_on_bone_line(
+    pixels: npt.NDArray[np.floating],
+    joint: np.ndarray,
+    tuft: np.ndarray,
+    width: float,
+) -> np.ndarray | None:
+    """The distal phalanx's tip on the bone's own line, when the axis runs off its side.
+
+    On an oblique digit (a thumb turned about its length) the soft tissue is
+    lopsided, and an axis that follows it leaves the distal phalanx through
+    its side: the tuft found on the axis is then the side of the bone. The
+    phalanx's midline, from the bone's middle on profiles across the stretch
+    from the distal joint (`joint`) to the tuft found on the axis (`tuft`),
+    tells. When it turns from the joint-to-tuft line by more than
+    :data:`TUFT_REAIM_DEG` and is a clear line (:data:`TUFT_LINE_SCATTER`), the
+    tuft is looked for again along it: the steepest fall of brightness near
+    the old tuft's station. (``measure`` does this for thumbs only: fingers
+    are seen face on, and on a small film their short distal phalanx's line
+    is too uncertain.)
+
+    Returns
+    -------
+    ndarray, shape (2,) or None
+        (row, col) of the re-aimed tuft; None when the axis already runs along
+        the bone, or the bone's line or end is not clear.
+    """
+    joint = np.asarray(joint, float)
+    tuft = np.asarray(tuft, float)
+    span = tuft - joint
+    length = float(np.hypot(*span))
+    if length < 0.8 * width:
+        return None
+    t = span / length
+    first = _bone_line(pixels, joint, t, length, width)
+    if first is None:
+        return None
+    # once more across the line found (a steep bone leaves the first profiles' window)
+    u = first[0]
+    second = _bone_line(pixels, first[1] - 0.5 * length * u, u, length, width)
+    if second is None:
+        return None
+    u, mid, scatter = second
+    turn = math.degrees(math.acos(float(np.clip(np.dot(u, t), -1.0, 1.0))))
+    if turn < TUFT_REAIM_DEG or scatter > TUFT_LINE_SCATTER * width:
+        return None  # along the bone already, or its middle is not a clear line (a faint bone)
+    # along the bone's line from its middle to 0.8 widths beyond the old tuft
+    step = max(0.5, 0.01 * width)
+    s = np.arange(0.0, 0.5 * length + 0.8 * width, step)
+    line = mid[None, :] + s[:, None] * u[None, :]
+    vals = ndi.gaussian_filter1d(
+        ndi.map_coordinates(pixels, [line[:, 0], line[:, 1]], order=1, mode="nearest"),
+        max(0.7, 0.02 * width / step),
+    )
+    grad = np.gradient(vals)
+    # the steepest fall near the old tuft's station (the bone's end; a neighbour's edge
+    # further out is not it)
+    a = int(np.searchsorted(s, 0.5 * length - 0.3 * width))
+    b = int(np.searchsorted(s, 0.5 * length + 0.6 * width))
+    i_end = a + int(np.argmin(grad[a:b])) if b > a else a
+    # the bone's end: that fall, when it is a clear one (the bone stands above what lies
+    # just beyond it)
+    tail = vals[i_end : i_end + max(3, round(0.25 * width / step))]
+    if i_end < 3 or len(tail) < 3:
+        return None
+    bone = float(np.percentile(vals[:i_end], 90))
+    if bone - float(tail.min()) < 0.02:
+        return None
+    return mid + s[i_end] * u
+
+
 def refine_along(
     pixels: npt.NDArray[np.floating],
     point: np.ndarray,

@@ -27,6 +27,7 @@ from .joints import (
     locate_landmarks,
     refine_along,
     sample_profile,
+    tuft_on_bone_line,
 )
 from .stats import LENGTH_COLUMNS, lengths_from_landmarks
 
@@ -424,6 +425,15 @@ def _measure_digit(
             r, col = refine_along(pixels, centred, profile.tangent_at(at), width)
         elif name == "TUFT":  # the bone's tip, on the bone's own midline
             r, col = centre_on_bone(pixels, profile, at, width)
+            # (a thumb is seen obliquely in a PA view, its pulp lopsided: its axis can
+            # leave the distal phalanx through the side)
+            distal = next((lm for lm in landmarks if lm.name == "IP"), None)
+            if finger == "thumb" and distal is not None:
+                aimed = tuft_on_bone_line(
+                    pixels, np.array([distal.y, distal.x]), np.array([r, col]), width
+                )
+                if aimed is not None:
+                    r, col = aimed
         else:
             r, col = profile.point_at(at)
         landmarks.append(Landmark(finger, name, float(col), float(r), float(c)))
