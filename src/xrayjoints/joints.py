@@ -592,19 +592,19 @@ def tuft_on_bone_line(
     turn = math.degrees(math.acos(float(np.clip(np.dot(u, t), -1.0, 1.0))))
     if turn < TUFT_REAIM_DEG or scatter > TUFT_LINE_SCATTER * width:
         return None  # along the bone already, or its middle is not a clear line (a faint bone)
-    # along the bone's line from its middle to 0.8 widths beyond the old tuft
+    # along the bone's line from its middle to 0.6 widths beyond the old tuft's station
     step = max(0.5, 0.01 * width)
-    s = np.arange(0.0, 0.5 * length + 0.8 * width, step)
+    s = np.arange(0.0, 0.5 * length + 0.6 * width, step)
     line = mid[None, :] + s[:, None] * u[None, :]
     vals = ndi.gaussian_filter1d(
         ndi.map_coordinates(pixels, [line[:, 0], line[:, 1]], order=1, mode="nearest"),
         max(0.7, 0.02 * width / step),
     )
     grad = np.gradient(vals)
-    # the steepest fall near the old tuft's station (the bone's end; a neighbour's edge
-    # further out is not it)
+    # the steepest fall near the old tuft's station (the bone's end; the skin's edge or a
+    # neighbour's, further out, is not it)
     a = int(np.searchsorted(s, 0.5 * length - 0.3 * width))
-    b = int(np.searchsorted(s, 0.5 * length + 0.6 * width))
+    b = int(np.searchsorted(s, 0.5 * length + 0.3 * width))
     i_end = a + int(np.argmin(grad[a:b])) if b > a else a
     # the bone's end: that fall, when it is a clear one (the bone stands above what lies
     # just beyond it)
