@@ -497,24 +497,57 @@ class TestMeasure:
         m.issues.append(Issue("warning", "side-mismatch", "not a doubt about the digits"))
         assert _doubts(m) == 1.0
 
-    def test_faint_soft_tissue_is_found_on_a_log_scale(self):
-        """A steep grey scale hides the soft tissue from the linear mask; the log one finds it."""
+    @pytest.mark.parametrize("gamma", [2.2, 2.6])
+    def test_faint_soft_tissue_is_found_on_a_log_scale(self, gamma):
+        """A steep grey scale hides the soft tissue from the linear mask; the log one finds it.
+
+        At gamma 2.2 the linear mask keeps nothing finger-like (no hand: the log
+        scale is the last try); at 2.6 it keeps bones and doubts, and the log
+        reading has fewer.
+        """
+        from xrayjoints.errors import NoHandFoundError
         from xrayjoints.measure import _doubts, _measure_once
 
         ph = make_phantom(111, preset="hard")
-        px = (np.clip(ph.pixels, 0, 1) ** 1.8).astype(np.float32)
+        px = (np.clip(ph.pixels, 0, 1) ** gamma).astype(np.float32)
         rg = Radiograph(px, ph.spacing_mm, None, {})
-        linear = _measure_once(rg, px, MeasureParams(), log_scale=False)
-        assert _doubts(linear) > 0
+        truth = ph.landmarks.assign(image="a")
+
+        def share(reading):
+            err, pres = landmark_errors(reading.landmarks_table("a"), truth, {"a": ph.spacing_mm})
+            return (err.error_mm <= 2).sum() / pres.in_manual.sum()
+
         m = measure(rg)
         assert any(i.code == "faint-soft-tissue" for i in m.issues)
-        assert _doubts(m) < _doubts(linear)
+        assert share(m) > 0.45
+        try:
+            linear = _measure_once(rg, px, MeasureParams(), log_scale=False)
+        except NoHandFoundError:
+            assert gamma == 2.2
+        else:
+            assert _doubts(m) < _doubts(linear)
+            assert share(linear) < 0.1
+
+    def test_soft_tissue_just_outside_the_mask_lowers_its_threshold(self, monkeypatch):
+        """A mottled film: the threshold cuts the soft tissue off, which then rims the mask."""
+        import xrayjoints.measure as M
+        from xrayjoints.axes import find_tips
+
+        ph = make_phantom(12032, preset="hard")
+        assert ph.meta["mottle"] > 0.01
+        hm = digit_mask(ph.pixels)
+        named = identify_fingers(find_tips(hm))[0]
+        assert M._beside_the_tips(hm, named) > M.SOFT_RIM * hm.threshold
         truth = ph.landmarks.assign(image="a")
-        share = {}
-        for name, reading in (("linear", linear), ("final", m)):
-            err, pres = landmark_errors(reading.landmarks_table("a"), truth, {"a": ph.spacing_mm})
-            share[name] = (err.error_mm <= 2).sum() / pres.in_manual.sum()
-        assert share["linear"] < 0.4 < 0.7 < share["final"]
+
+        def share(m):
+            err, pres = landmark_errors(m.landmarks_table("a"), truth, {"a": ph.spacing_mm})
+            return (err.error_mm <= 2).sum() / pres.in_manual.sum()
+
+        rg = Radiograph(ph.pixels, ph.spacing_mm, None, {})
+        fixed = share(measure(rg))
+        monkeypatch.setattr(M, "SOFT_RIM", np.inf)  # the pulps' level test only
+        assert fixed > 0.8 > 0.5 > share(measure(rg))
 
     def test_mottled_film_takes_its_threshold_from_the_soft_tissue(self, monkeypatch):
         """Film mottle lifts the image-wide threshold over the soft tissue; the pulp fixes it."""
@@ -538,6 +571,8 @@ class TestMeasure:
 
         rg = Radiograph(px, ph.spacing_mm, None, {})
         fixed = measure(rg)
+        monkeypatch.setattr(M, "SOFT_RIM", np.inf)  # the pulps' test alone is enough here
+        assert share(measure(rg)) > 0.85
         monkeypatch.setattr(M, "SOFT_CEILING", np.inf)  # the image-wide threshold only
         assert share(fixed) > 0.85 > 0.3 > share(measure(rg))
 
@@ -620,12 +655,33 @@ class TestMeasure:
         # above the mask's own threshold, below the bones' top-hat
         assert hm.threshold < level < float(np.percentile(hm.tophat[hm.mask], 95))
         assert _soft_tissue_level(hm, dict(list(fingers.items())[:2])) is None
+        # the mask holds the soft tissue: just outside it lies the background
+        from xrayjoints.measure import SOFT_RIM, _beside_the_tips
+
+        assert _beside_the_tips(hm, fingers) < SOFT_RIM * hm.threshold
 
     def test_negative_is_inverted(self, phantom):
         m = measure(Radiograph(1 - phantom.pixels, SPACING, None, {}))
         assert m.inverted
         assert any(i.code == "inverted" for i in m.issues)
         assert len(m.landmarks) >= 20
+
+    @pytest.mark.parametrize("seed", [8, 13, 16])
+    def test_negative_whose_gaps_pass_for_digits(self, seed):
+        """A negative whose bright gaps between the fingers make a doubtful set of "digits"."""
+        from xrayjoints.measure import _doubts, _measure_once
+
+        ph = make_phantom(seed, preset="realistic")
+        px = (1 - ph.pixels).astype(np.float32)
+        rg = Radiograph(px, ph.spacing_mm, None, {})
+        as_read = _measure_once(rg, px, MeasureParams(), log_scale=False)
+        assert not as_read.inverted and _doubts(as_read) > 0  # the gaps passed for digits
+        m = measure(rg)
+        assert m.inverted
+        err, pres = landmark_errors(
+            m.landmarks_table("a"), ph.landmarks.assign(image="a"), {"a": ph.spacing_mm}
+        )
+        assert (err.error_mm <= 2).sum() / pres.in_manual.sum() > 0.85  # CMC included
 
     def test_params_validated(self):
         with pytest.raises(ValueError, match="band"):

@@ -119,3 +119,23 @@ def test_growth_plates_in_hard_children():
     seeds = [s for s in range(20) if _preset("hard", np.random.default_rng(s))["child"]]
     assert seeds, "the hard preset draws children"
     assert make_phantom(seeds[0], preset="hard").meta["child"]
+
+
+def test_hard_films_are_mottled(monkeypatch):
+    """Film mottle: blotches a few mm across, from their own stream (the rest of a seed stays)."""
+    import cv2
+
+    import xrayjoints.synth as S
+
+    seed = next(s for s in range(50) if make_phantom(s, preset="hard").meta["mottle"] > 0.01)
+    ph = make_phantom(seed, preset="hard")
+    assert ph.meta["mottle"] <= S._MOTTLE["hard"] * ph.meta["contrast"]
+    assert "mottle" not in make_phantom(seed, preset="easy").meta
+    monkeypatch.setitem(S._MOTTLE, "hard", 0.0)
+    clean = make_phantom(seed, preset="hard")
+    assert "mottle" not in clean.meta
+    # the same phantom but for the blotches: low-pass differences of about the amplitude
+    diff = cv2.GaussianBlur((ph.pixels - clean.pixels).astype(np.float32), (0, 0), 4)
+    inside = diff[50:-50, 50:-50]
+    assert 0.5 * ph.meta["mottle"] < float(inside.std()) < 1.5 * ph.meta["mottle"]
+    np.testing.assert_array_equal(ph.landmarks.to_numpy(), clean.landmarks.to_numpy())

@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+import cv2
 import numpy as np
 import pandas as pd
 
@@ -165,6 +166,31 @@ def _soft_tissue_level(hm: HandMask, fingers: dict[str, TipCandidate]) -> float 
     return level if level > 1e-4 else None
 
 
+#: Soft tissue lies just outside the mask when the top-hat there is above this share of the
+#: mask's threshold: the threshold cut the digits' soft tissue away.
+SOFT_RIM = 0.5
+
+
+def _beside_the_tips(hm: HandMask, fingers: dict[str, TipCandidate]) -> float:
+    """The top-hat just outside the mask round the fingertips (median; 0 without any).
+
+    A band 2-5 working pixels wide outside the mask, within a digit's width of
+    each named tip. Where the mask holds the soft tissue, this is background,
+    near zero; where the threshold has cut the soft tissue away and left the
+    bones, it is the soft tissue's edge.
+    """
+    if not fingers:
+        return 0.0
+    m = hm.mask.astype(np.uint8)
+    inner = cv2.dilate(m, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5)))
+    outer = cv2.dilate(m, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (11, 11)))
+    near = np.zeros_like(m)
+    for c in fingers.values():
+        cv2.circle(near, (int(c.tip[1]), int(c.tip[0])), max(1, int(c.width)), 1, -1)
+    sel = (outer > 0) & (inner == 0) & (near > 0)
+    return float(np.median(hm.tophat[sel])) if sel.any() else 0.0
+
+
 def _find_fingers(
     pixels: np.ndarray, params: MeasureParams, log_scale: bool = False
 ) -> tuple[HandMask, dict, str | None, float, int]:
@@ -173,7 +199,10 @@ def _find_fingers(
     cands = find_tips(hm)
     named = identify_fingers(cands)
     level = None if log_scale else _soft_tissue_level(hm, named[0])
-    if level is not None and hm.threshold > SOFT_CEILING * level:
+    if level is not None and (
+        hm.threshold > SOFT_CEILING * level
+        or _beside_the_tips(hm, named[0]) > SOFT_RIM * hm.threshold
+    ):
         # the image's statistics (a hand that fills the film, a mottled film) lift the
         # threshold up to the digits' own soft tissue, and the mask keeps little more than
         # the bones: take the mask again at a fixed share of the soft tissue's level
@@ -224,7 +253,14 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
     pixels = np.asarray(radiograph.pixels, dtype=np.float32)
     if pixels.ndim != 2 or min(pixels.shape) < 32:
         raise NoHandFoundError(f"the image is too small to hold a hand ({pixels.shape})")
-    result = _measure_once(radiograph, pixels, params, log_scale=False)
+    try:
+        result = _measure_once(radiograph, pixels, params, log_scale=False)
+    except NoHandFoundError:
+        # the linear mask may have kept nothing finger-like of a faint film: the log one
+        # is the last try
+        again = _measure_once(radiograph, pixels, params, log_scale=True)
+        again.issues.insert(0, _FAINT)
+        return again
     faint = bool(result.meta.get("soft_threshold"))
     if _doubts(result) > 0 or faint:
         # faint soft tissue (a faded film, a steep grey scale) may have been lost from the
@@ -243,17 +279,39 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
             if not (fewer or clearer):
                 again = None
         if again is not None:
-            again.issues.insert(
-                0,
-                Issue(
-                    "warning",
-                    "faint-soft-tissue",
-                    "the digits were found on a logarithmic grey scale (faint soft tissue)",
-                ),
-            )
+            again.issues.insert(0, _FAINT)
             result = again
+    if _doubts(result) > 0 and not result.inverted:
+        # a negative whose bright gaps between the fingers passed for digits (they make
+        # digits with cut tips and impossible joints): read it inverted, and keep that
+        # reading when it is clearly less doubtful and its tips end in the open
+        try:
+            neg = _measure_once(radiograph, pixels, params, log_scale=False, negative=True)
+        except NoHandFoundError:
+            neg = None
+        if neg is not None:
+            # (a reading whose "tufts" are darker than the ground is nonsense: its measure
+            # of openness is negative, and as bad as a positive one of that size)
+            open_pos = abs(_tips_in_the_open(result, pixels))
+            open_neg = abs(_tips_in_the_open(neg, pixels))
+            d_pos, d_neg = _doubts(result), _doubts(neg)
+            if (d_neg + NEGATIVE_MARGIN <= d_pos and open_neg <= open_pos + 0.1) or (
+                d_neg < d_pos and open_neg < open_pos - 0.1
+            ):
+                result = neg
     return result
 
+
+#: A negative reading replaces a positive one with at least this many fewer doubts.
+NEGATIVE_MARGIN = 2.0
+
+
+_INVERTED = Issue("warning", "inverted", "the image looks like a negative; it was inverted")
+_FAINT = Issue(
+    "warning",
+    "faint-soft-tissue",
+    "the digits were found on a logarithmic grey scale (faint soft tissue)",
+)
 
 #: issues.csv codes that make a reading of an image doubtful, and how much (others: none)
 _DOUBT = {
@@ -298,13 +356,28 @@ def _tips_in_the_open(m: Measurement, pixels: np.ndarray) -> float:
 
 
 def _measure_once(
-    radiograph: Radiograph, pixels: np.ndarray, params: MeasureParams, *, log_scale: bool
+    radiograph: Radiograph,
+    pixels: np.ndarray,
+    params: MeasureParams,
+    *,
+    log_scale: bool,
+    negative: bool = False,
 ) -> Measurement:
-    """One reading of the image, with the digits' mask on a linear or a log grey scale."""
+    """One reading of the image, with the digits' mask on a linear or a log grey scale.
+
+    With `negative`, the image is read inverted (as a negative) outright;
+    otherwise it is inverted only when its own reading finds too little and the
+    inverted one clearly more.
+    """
     result = Measurement(spacing_mm=radiograph.spacing_mm)
+    inverted = _INVERTED
+    if negative:
+        pixels = 1.0 - pixels
+        result.inverted = True
+        result.issues.append(inverted)
     hm, fingers, side, conf, hands = _find_fingers(pixels, params, log_scale)
     quality = sum(c.score for c in fingers.values())
-    if len(fingers) < 5 or quality < 5 * 5.0:
+    if not negative and (len(fingers) < 5 or quality < 5 * 5.0):
         # perhaps a negative (inverted) radiograph: the hand dark on a bright ground
         hm_i, fingers_i, side_i, conf_i, hands_i = _find_fingers(1.0 - pixels, params, log_scale)
         quality_i = sum(c.score for c in fingers_i.values())
@@ -312,9 +385,7 @@ def _measure_once(
             pixels = 1.0 - pixels
             hm, fingers, side, conf, hands = hm_i, fingers_i, side_i, conf_i, hands_i
             result.inverted = True
-            result.issues.append(
-                Issue("warning", "inverted", "the image looks like a negative; it was inverted")
-            )
+            result.issues.append(inverted)
     if len(fingers) < 2:
         raise NoHandFoundError(
             "no hand found: fewer than two finger-like shapes (is this a PA hand radiograph?)"

@@ -5,7 +5,8 @@ left hand, v from the wrist towards the fingertips), posed, projected onto a
 pixel grid and "exposed": the attenuation of soft tissue and bone is
 integrated along the beam as chord lengths through tubes of elliptic cross
 section (Beer-Lambert), then scatter, quantum noise, exposure, gamma, a
-background gradient, collimation borders and lead side markers are added.
+background gradient, film mottle (blotches a few mm across, strongest in the
+``hard`` preset), collimation borders and lead side markers are added.
 
 Bone lengths are drawn per person from the adult means and SDs of
 :data:`xrayjoints.anatomy.BONE_LENGTHS_MM`, correlated through a common size
@@ -36,6 +37,9 @@ __all__ = ["FORMATS", "PRESETS", "Phantom", "make_phantom", "truth_lengths", "wr
 
 PRESETS = ("easy", "realistic", "hard")
 FORMATS = ("png16", "png8", "tiff16", "jpg", "dicom", "dicom-mono1")
+
+#: Largest amplitude (SD, in grey levels 0..1) of the film mottle of each preset.
+_MOTTLE = {"easy": 0.0, "realistic": 0.015, "hard": 0.03}
 
 # attenuation coefficients per mm of path (relative units)
 _MU_SOFT = 0.032
@@ -424,6 +428,19 @@ def make_phantom(
     gy = (np.arange(rows, dtype=np.float32) / rows - 0.5) * math.sin(g_angle)
     img += np.float32(p["gradient"]) * (gy[:, None] + gx[None, :])
     img += np.float32(0.04 * (1 - p["contrast"]) + rng.uniform(0.0, 0.06))
+    # film mottle: a blotchy texture a few mm across (the film's grain, uneven development,
+    # a scanner's shading); drawn from its own stream, so that a seed's other draws stay
+    mottle = _MOTTLE.get(preset, 0.0)
+    if mottle > 0:
+        m_rng = np.random.default_rng([seed, 1])
+        amp = float(m_rng.uniform(0.0, mottle)) * p["contrast"]  # in film density
+        small_shape = (max(2, rows // 8), max(2, cols // 8))
+        blot = cv2.GaussianBlur(
+            m_rng.standard_normal(small_shape, dtype=np.float32), (0, 0), max(0.5, 2.5 / s / 8)
+        )
+        blot = cv2.resize(blot, (cols, rows), interpolation=cv2.INTER_CUBIC)
+        img += np.float32(amp / (float(blot.std()) + 1e-6)) * blot
+        p["mottle"] = amp
     noise = rng.standard_normal(shape, dtype=np.float32)
     noise = cv2.GaussianBlur(noise, (0, 0), 0.6)
     noise *= np.float32(1.6 * p["noise"])
