@@ -23,7 +23,8 @@ Transforms:
   edges and corners lie inside the image, as on a film scanned askew.
 - ``padF`` (e.g. ``pad1.6``): the film placed on a background F times its size (a small
   hand on a large detector); ``half``: downscaled 2x.
-- ``lowcontrast``: the grey range compressed to a quarter, with noise; ``gamma``: gamma 2.2.
+- ``lowcontrast``: the grey range compressed to a quarter, with noise; ``gamma``: gamma 2.2;
+  ``negative``: inverted (bone dark), as a PNG exported from a MONOCHROME1 image may be.
 """
 
 from __future__ import annotations
@@ -43,7 +44,9 @@ from xrayjoints.errors import XrayJointsError
 from xrayjoints.io import Radiograph, load_radiograph
 from xrayjoints.measure import measure
 
-MODES = "none,shift,blur,rot5,rot-10,rot30,rot10film,pad1.6,half,lowcontrast,gamma".split(",")
+MODES = "none,shift,blur,rot5,rot-10,rot30,rot10film,pad1.6,half,lowcontrast,gamma,negative".split(
+    ","
+)
 
 
 def _border_level(px: np.ndarray) -> float:
@@ -91,6 +94,8 @@ def transform(
         px = 0.35 + 0.25 * px + rng.normal(0, 0.01, px.shape).astype(np.float32)
     elif mode == "gamma":
         px = np.clip(px, 0, 1) ** 2.2
+    elif mode == "negative":
+        px = 1.0 - px
     else:
         raise ValueError(f"unknown transform {mode!r}")
     return np.ascontiguousarray(px, dtype=np.float32), x, y

@@ -21,6 +21,8 @@ def test_points_move_with_the_image(mode):
     for xi, yi in zip(x, y, strict=True):
         img[int(yi) - 1 : int(yi) + 2, int(xi) - 1 : int(xi) + 2] = 1.0
     out, tx, ty = transform(img, x, y, mode)
+    if mode == "negative":  # the dot turns dark
+        out = 1.0 - out
     for xi, yi in zip(tx, ty, strict=True):
         r, c = round(yi), round(xi)
         patch = out[r - 1 : r + 2, c - 1 : c + 2]

@@ -281,7 +281,8 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
         if again is not None:
             again.issues.insert(0, _FAINT)
             result = again
-    if _doubts(result) > 0 and not result.inverted:
+    nonsense = _tips_in_the_open(result, pixels) < -0.2  # "tufts" darker than the ground
+    if (_doubts(result) > 0 or nonsense) and not result.inverted:
         # a negative whose bright gaps between the fingers passed for digits (they make
         # digits with cut tips and impossible joints): read it inverted, and keep that
         # reading when it is clearly less doubtful and its tips end in the open
@@ -293,10 +294,13 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
             # (a reading whose "tufts" are darker than the ground is nonsense: its measure
             # of openness is negative, and as bad as a positive one of that size)
             open_pos = abs(_tips_in_the_open(result, pixels))
-            open_neg = abs(_tips_in_the_open(neg, pixels))
+            open_neg = _tips_in_the_open(neg, pixels)
             d_pos, d_neg = _doubts(result), _doubts(neg)
-            if (d_neg + NEGATIVE_MARGIN <= d_pos and open_neg <= open_pos + 0.1) or (
-                d_neg < d_pos and open_neg < open_pos - 0.1
+            if (
+                (nonsense and d_neg <= d_pos and open_neg > -0.2)
+                or d_neg + 2 * NEGATIVE_MARGIN <= d_pos
+                or (d_neg + NEGATIVE_MARGIN <= d_pos and abs(open_neg) <= open_pos + 0.1)
+                or (d_neg < d_pos and abs(open_neg) < open_pos - 0.1)
             ):
                 result = neg
     return result
