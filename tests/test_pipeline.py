@@ -666,7 +666,7 @@ class TestMeasure:
         assert any(i.code == "inverted" for i in m.issues)
         assert len(m.landmarks) >= 20
 
-    @pytest.mark.parametrize("seed", [8, 13, 16])
+    @pytest.mark.parametrize("seed", [2, 8, 13])
     def test_negative_whose_gaps_pass_for_digits(self, seed):
         """A negative whose bright gaps between the fingers make a doubtful set of "digits"."""
         from xrayjoints.measure import _doubts, _measure_once

@@ -300,7 +300,6 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
                 (nonsense and d_neg <= d_pos and open_neg > -0.2)
                 or d_neg + 2 * NEGATIVE_MARGIN <= d_pos
                 or (d_neg + NEGATIVE_MARGIN <= d_pos and abs(open_neg) <= open_pos + 0.1)
-                or (d_neg < d_pos and abs(open_neg) < open_pos - 0.1)
             ):
                 result = neg
     return result
