@@ -299,7 +299,7 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
             if (
                 (nonsense and d_neg <= d_pos and open_neg > -0.2)
                 or d_neg + 2 * NEGATIVE_MARGIN <= d_pos
-                or (d_neg + NEGATIVE_MARGIN <= d_pos and abs(open_neg) <= open_pos + 0.1)
+                or (d_neg == 0 and d_pos >= NEGATIVE_MARGIN and abs(open_neg) <= open_pos + 0.1)
             ):
                 result = neg
     return result
