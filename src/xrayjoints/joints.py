@@ -470,6 +470,16 @@ def _peak(g: np.ndarray, offs: np.ndarray, i: int) -> float:
     return float(offs[i])
 
 
+def _centre_across(
+    pixels: npt.NDArray[np.floating], point: np.ndarray, normal: np.ndarray, width: float
+) -> float | None:
+    """Offset along `normal` of the bone's middle on a profile across `point` (or None)."""
+    offs = np.linspace(-BONE_SEARCH * width, BONE_SEARCH * width, 61)
+    rows, cols = point[0] + offs * normal[0], point[1] + offs * normal[1]
+    prof = ndi.map_coordinates(pixels, [rows, cols], order=1, mode="nearest")
+    return bone_centre(prof, offs, width)
+
+
 def centre_on_bone(
     pixels: npt.NDArray[np.floating], profile: Profile, s_at: float, width: float
 ) -> np.ndarray:
@@ -490,13 +500,9 @@ def centre_on_bone(
     t = profile.points[min(i + 1, len(profile.s) - 1)] - profile.points[max(i - 1, 0)]
     t = t / (np.linalg.norm(t) + 1e-12)
     normal = np.array([-t[1], t[0]])
-    offs = np.linspace(-BONE_SEARCH * width, BONE_SEARCH * width, 61)
     centres = []
     for ds in (-0.08 * width, 0.08 * width):
-        q = p + ds * t
-        rows, cols = q[0] + offs * normal[0], q[1] + offs * normal[1]
-        prof = ndi.map_coordinates(pixels, [rows, cols], order=1, mode="nearest")
-        c = bone_centre(prof, offs, width)
+        c = _centre_across(pixels, p + ds * t, normal, width)
         if c is not None:
             centres.append(c)
     if not centres:
@@ -525,14 +531,9 @@ def _bone_line(
     than five profiles show the bone's edges.
     """
     normal = np.array([-t[1], t[0]])
-    offs = np.linspace(-BONE_SEARCH * width, BONE_SEARCH * width, 61)
     at, centre = [], []
     for f in np.linspace(0.3, 0.75, 7):
-        q = origin + f * length * t
-        prof = ndi.map_coordinates(
-            pixels, [q[0] + offs * normal[0], q[1] + offs * normal[1]], order=1, mode="nearest"
-        )
-        c = bone_centre(prof, offs, width)
+        c = _centre_across(pixels, origin + f * length * t, normal, width)
         if c is not None:
             at.append(f * length)
             centre.append(c)
