@@ -344,7 +344,7 @@ def _tips_in_the_open(m: Measurement, pixels: np.ndarray) -> float:
     """
     if m.inverted:
         pixels = 1.0 - pixels
-    ground = float(np.percentile(pixels[::4, ::4], 5))
+    ground = float(np.percentile(pixels[::8, ::8], 5))  # (a sparse sample: this runs always)
     ratios = []
     for finger, axis in m.axes.items():
         tuft = next((lm for lm in m.landmarks if lm.finger == finger and lm.name == "TUFT"), None)
