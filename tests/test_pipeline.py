@@ -683,6 +683,20 @@ class TestMeasure:
         )
         assert (err.error_mm <= 2).sum() / pres.in_manual.sum() > 0.85  # CMC included
 
+    @pytest.mark.parametrize("skew_limit", [None, np.inf])
+    def test_a_negative_skewed_to_the_dark(self, monkeypatch, skew_limit):
+        """Hard phantom 7002 as a negative: only its grey levels' skewness gives it away."""
+        import xrayjoints.measure as M
+
+        ph = make_phantom(7002, preset="hard")
+        px = (1 - ph.pixels).astype(np.float32)
+        assert M._skewness(px) == pytest.approx(-M._skewness(ph.pixels))
+        assert M._skewness(ph.pixels) > M.NEGATIVE_SKEW > 0 > M._skewness(px) + M.NEGATIVE_SKEW
+        if skew_limit is not None:  # without the cue the negative is read as a positive
+            monkeypatch.setattr(M, "NEGATIVE_SKEW", skew_limit)
+        m = measure(Radiograph(px, ph.spacing_mm, None, {}))
+        assert m.inverted == (skew_limit is None)
+
     def test_params_validated(self):
         with pytest.raises(ValueError, match="band"):
             MeasureParams(band=0.7)

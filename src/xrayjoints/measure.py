@@ -282,6 +282,9 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
             again.issues.insert(0, _FAINT)
             result = again
     nonsense = _tips_in_the_open(result, pixels) < -0.2  # "tufts" darker than the ground
+    # a radiograph's grey levels are skewed towards the bright end (a large dark field of air
+    # and a tail of bone); a negative's towards the dark end
+    dark_tail = _skewness(pixels) < -NEGATIVE_SKEW
     if (_doubts(result) > 0 or nonsense) and not result.inverted:
         # a negative whose bright gaps between the fingers passed for digits (they make
         # digits with cut tips and impossible joints): read it inverted, and keep that
@@ -297,7 +300,8 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
             open_neg = _tips_in_the_open(neg, pixels)
             d_pos, d_neg = _doubts(result), _doubts(neg)
             if (
-                (nonsense and d_neg <= d_pos and open_neg > -0.2)
+                (dark_tail and d_neg < d_pos)
+                or (nonsense and d_neg <= d_pos and open_neg > -0.2)
                 or d_neg + 2 * NEGATIVE_MARGIN <= d_pos
                 or (d_neg == 0 and d_pos >= NEGATIVE_MARGIN and abs(open_neg) <= open_pos + 0.1)
             ):
@@ -307,6 +311,16 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
 
 #: A negative reading replaces a positive one with at least this many fewer doubts.
 NEGATIVE_MARGIN = 2.0
+#: An image whose grey levels' skewness is below minus this looks like a negative (every one
+#: of 23 real films and 80 phantoms is skewed positively, by 0.25 or more).
+NEGATIVE_SKEW = 0.15
+
+
+def _skewness(pixels: np.ndarray) -> float:
+    """Skewness of the grey levels (every 8th pixel each way)."""
+    from scipy.stats import skew
+
+    return float(skew(np.asarray(pixels[::8, ::8], np.float64).ravel()))
 
 
 _INVERTED = Issue("warning", "inverted", "the image looks like a negative; it was inverted")
