@@ -282,10 +282,10 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
             again.issues.insert(0, _FAINT)
             result = again
     nonsense = _tips_in_the_open(result, pixels) < -0.2  # "tufts" darker than the ground
-    # a radiograph's grey levels are skewed towards the bright end (a large dark field of air
-    # and a tail of bone); a negative's towards the dark end
-    dark_tail = _skewness(pixels) < -NEGATIVE_SKEW
     if (_doubts(result) > 0 or nonsense) and not result.inverted:
+        # a radiograph's grey levels are skewed towards the bright end (a large dark field of
+        # air and a tail of bone); a negative's towards the dark end
+        dark_tail = _skewness(pixels) < -NEGATIVE_SKEW
         # a negative whose bright gaps between the fingers passed for digits (they make
         # digits with cut tips and impossible joints): read it inverted, and keep that
         # reading when it is clearly less doubtful and its tips end in the open
