@@ -282,10 +282,10 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
             again.issues.insert(0, _FAINT)
             result = again
     nonsense = _tips_in_the_open(result, pixels) < -0.2  # "tufts" darker than the ground
-    if (_doubts(result) > 0 or nonsense) and not result.inverted:
-        # a radiograph's grey levels are skewed towards the bright end (a large dark field of
-        # air and a tail of bone); a negative's towards the dark end
-        dark_tail = _skewness(pixels) < -NEGATIVE_SKEW
+    # a radiograph's grey levels are skewed towards the bright end (a large dark field of air
+    # and a tail of bone); a negative's towards the dark end
+    dark_tail = not result.inverted and _skewness(pixels) < -NEGATIVE_SKEW
+    if (_doubts(result) > 0 or nonsense or dark_tail) and not result.inverted:
         # a negative whose bright gaps between the fingers passed for digits (they make
         # digits with cut tips and impossible joints): read it inverted, and keep that
         # reading when it is clearly less doubtful and its tips end in the open
@@ -301,6 +301,7 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
             d_pos, d_neg = _doubts(result), _doubts(neg)
             if (
                 (dark_tail and d_neg < d_pos)
+                or (dark_tail and d_neg == d_pos and abs(open_neg) < open_pos)
                 or (nonsense and d_neg <= d_pos and open_neg > -0.2)
                 or d_neg + 2 * NEGATIVE_MARGIN <= d_pos
                 or (d_neg == 0 and d_pos >= NEGATIVE_MARGIN and abs(open_neg) <= open_pos + 0.1)
@@ -317,10 +318,11 @@ NEGATIVE_SKEW = 0.15
 
 
 def _skewness(pixels: np.ndarray) -> float:
-    """Skewness of the grey levels (every 8th pixel each way)."""
+    """Skewness of the grey levels (every 16th pixel each way: it runs on every image)."""
     from scipy.stats import skew
 
-    return float(skew(np.asarray(pixels[::8, ::8], np.float64).ravel()))
+    step = max(1, min(16, min(pixels.shape) // 64))
+    return float(skew(np.asarray(pixels[::step, ::step], np.float64).ravel()))
 
 
 _INVERTED = Issue("warning", "inverted", "the image looks like a negative; it was inverted")
