@@ -233,6 +233,9 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
     uncertain identity) or one whose mask needed the soft tissue's own
     threshold is read again on a log grey scale, and the second reading is
     kept (with a ``faint-soft-tissue`` warning) when it is the clearer one.
+    A reading still doubtful, or one of an image whose grey levels are skewed
+    to the dark end, is compared with the image read as a negative (kept with
+    an ``inverted`` warning when that is the better reading).
 
     Parameters
     ----------
@@ -281,14 +284,27 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
         if again is not None:
             again.issues.insert(0, _FAINT)
             result = again
-    nonsense = _tips_in_the_open(result, pixels) < -0.2  # "tufts" darker than the ground
+    if not result.inverted:
+        result = _or_its_negative(radiograph, pixels, params, result)
+    return result
+
+
+def _or_its_negative(
+    radiograph: Radiograph, pixels: np.ndarray, params: MeasureParams, result: Measurement
+) -> Measurement:
+    """The reading of the image as a negative, when that is the better one; else `result`.
+
+    A negative's bright gaps between the fingers can pass for digits (with cut
+    tips and impossible joints). A doubtful or nonsensical reading, or any
+    reading of an image whose grey levels are skewed to the dark end, is
+    compared with the image read inverted.
+    """
+    open_pos = _tips_in_the_open(result, pixels)
+    nonsense = open_pos < -0.2  # "tufts" darker than the ground
     # a radiograph's grey levels are skewed towards the bright end (a large dark field of air
     # and a tail of bone); a negative's towards the dark end
-    dark_tail = not result.inverted and _skewness(pixels) < -NEGATIVE_SKEW
-    if (_doubts(result) > 0 or nonsense or dark_tail) and not result.inverted:
-        # a negative whose bright gaps between the fingers passed for digits (they make
-        # digits with cut tips and impossible joints): read it inverted, and keep that
-        # reading when it is clearly less doubtful and its tips end in the open
+    dark_tail = _skewness(pixels) < -NEGATIVE_SKEW
+    if _doubts(result) > 0 or nonsense or dark_tail:
         try:
             neg = _measure_once(radiograph, pixels, params, log_scale=False, negative=True)
         except NoHandFoundError:
@@ -296,7 +312,7 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
         if neg is not None:
             # (a reading whose "tufts" are darker than the ground is nonsense: its measure
             # of openness is negative, and as bad as a positive one of that size)
-            open_pos = abs(_tips_in_the_open(result, pixels))
+            open_pos = abs(open_pos)
             open_neg = _tips_in_the_open(neg, pixels)
             d_pos, d_neg = _doubts(result), _doubts(neg)
             if (
@@ -306,7 +322,7 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
                 or d_neg + 2 * NEGATIVE_MARGIN <= d_pos
                 or (d_neg == 0 and d_pos >= NEGATIVE_MARGIN and abs(open_neg) <= open_pos + 0.1)
             ):
-                result = neg
+                return neg
     return result
 
 
@@ -319,7 +335,7 @@ NEGATIVE_SKEW = 0.15
 
 def _skewness(pixels: np.ndarray) -> float:
     """Skewness of the grey levels (every 16th pixel each way: it runs on every image)."""
-    from scipy.stats import skew
+    from scipy.stats import skew  # (here: scipy.stats is slow to import, and rarely needed)
 
     step = max(1, min(16, min(pixels.shape) // 64))
     return float(skew(np.asarray(pixels[::step, ::step], np.float64).ravel()))
