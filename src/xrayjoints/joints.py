@@ -377,7 +377,9 @@ def _resolve_growth_plates(
     DIP and thumb IP and MCP on the phalanx base, so at those joints the
     joint is the proximal dip of a pair. Around the MCP of fingers 2-5 there
     may be three dips (physis of the metacarpal head, joint, physis of the
-    proximal phalanx): the joint is the middle one.
+    proximal phalanx): the joint is the middle one. A partner is at least
+    :data:`PAIR_RATIO` as strong as the chosen dip, or, proximal to it and
+    broader (`breadth`, from :func:`_breadth`), :data:`PAIR_RATIO_BROAD`.
     """
     out = list(picked)
     near_lo, near_hi = 0.08 * width, 0.4 * width
