@@ -80,6 +80,11 @@ def border_band(shape: tuple[int, ...]) -> int:
     return max(2, round(0.015 * max(shape)))
 
 
+def _border(a: np.ndarray) -> np.ndarray:
+    """The values along an image's four edges (corners twice)."""
+    return np.concatenate([a[0], a[-1], a[:, 0], a[:, -1]])
+
+
 def film_region(work: npt.NDArray[np.floating]) -> npt.NDArray[np.bool_] | None:
     """The film, when it lies inside the image on a darker surround (a scanned film).
 
@@ -94,13 +99,13 @@ def film_region(work: npt.NDArray[np.floating]) -> npt.NDArray[np.bool_] | None:
         The film (True inside), or None when no surround is seen.
     """
     v = cv2.GaussianBlur(np.asarray(work, np.float32), (0, 0), max(0.5, 0.004 * max(work.shape)))
-    ground = float(np.median(np.concatenate([v[0], v[-1], v[:, 0], v[:, -1]])))
+    ground = float(np.median(_border(v)))
     top = float(np.percentile(v, 99))
     if top - ground < 1e-3:
         return None
     dark = (v < ground + 0.12 * (top - ground)).astype(np.uint8)
     _n, lab = cv2.connectedComponents(dark, connectivity=4)
-    touching = np.unique(np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]]))
+    touching = np.unique(_border(lab))
     surround = np.isin(lab, touching[touching > 0])
     if surround.mean() < 0.03:
         return None
@@ -215,7 +220,7 @@ def digit_mask(
     # whole image must not turn the background into a "hole")
     inv = (1 - mask).astype(np.uint8)
     _n_lab, lab, stats, _ = cv2.connectedComponentsWithStats(inv, connectivity=4)
-    border = np.unique(np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]]))
+    border = np.unique(_border(lab))
     small = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] < 0.02 * mask.size)
     holes = np.setdiff1d(small, border)
     if len(holes):

@@ -198,6 +198,7 @@ def _find_fingers(
     hm = digit_mask(pixels, long_side=params.work_long_side, log_scale=log_scale)
     cands = find_tips(hm)
     named = identify_fingers(cands)
+    # (on a log scale the soft tissue stands out already: no second mask)
     level = None if log_scale else _soft_tissue_level(hm, named[0])
     if level is not None and (
         hm.threshold > SOFT_CEILING * level
@@ -206,12 +207,7 @@ def _find_fingers(
         # the image's statistics (a hand that fills the film, a mottled film) lift the
         # threshold up to the digits' own soft tissue, and the mask keeps little more than
         # the bones: take the mask again at a fixed share of the soft tissue's level
-        hm = digit_mask(
-            pixels,
-            long_side=params.work_long_side,
-            log_scale=log_scale,
-            threshold=SOFT_SHARE * level,
-        )
+        hm = digit_mask(pixels, long_side=params.work_long_side, threshold=SOFT_SHARE * level)
         cands = find_tips(hm)
         named = identify_fingers(cands)
     groups = split_hands(cands)
