@@ -170,6 +170,69 @@ class TestAxes:
         taken = any(c is band for c in found.values())
         assert taken == (narrowest is not None)
 
+    @pytest.mark.parametrize("rule", [True, False])
+    @pytest.mark.parametrize("how", ["on-the-line", "past-the-branch"])
+    def test_a_piece_of_a_digit_behind_its_tip_is_no_digit(self, monkeypatch, rule, how):
+        """The metacarpal of a digit whose mask broke at its MCP ends in a 'tip' of its own.
+
+        Hard phantom 12034: that piece, on the middle finger's line in the palm,
+        was named little finger, the real little finger's faint tip left out. The
+        piece and the tip it lies behind are not both digits (the set choice then
+        keeps the better one: here the tip).
+        """
+        from dataclasses import replace
+
+        from xrayjoints import axes
+
+        hm = digit_mask(self._silhouette(False), long_side=512)
+        cands = find_tips(hm)
+        fingers, _, _ = identify_fingers(cands)
+        middle, little = fingers["middle"], fingers["little"]
+        rest = [c for c in cands if c is not little]
+        if how == "on-the-line":  # far down the middle finger's line
+            tip = middle.tip + 6.0 * middle.width * middle.direction
+            ends = None
+        else:  # just past the end of its branch, a little off its tip's line
+            normal = np.array([-middle.direction[1], middle.direction[0]])
+            tip = middle.path[-1] + 0.5 * middle.width * (middle.direction + 1.3 * normal)
+            ends = middle.path[-1]
+        piece = replace(
+            middle,
+            tip=tip,
+            path=middle.path + (tip - middle.tip),
+            score=min(little.score + 1.0, middle.score - 0.1),  # above the little, not the tip
+        )
+        if how == "past-the-branch":  # (the rule needs the branch's end, not the tip's line)
+            rel = tip - middle.tip
+            lateral = abs(rel[0] * middle.direction[1] - rel[1] * middle.direction[0])
+            assert lateral > axes.IN_LINE * middle.width
+            assert np.hypot(*(tip - ends)) < middle.width
+        if not rule:  # without the rule, the piece is taken: the test can fail
+            never = lambda t, *a: np.zeros((len(t), len(t)), bool)  # noqa: E731
+            monkeypatch.setattr(axes, "_in_line_behind", never)
+        found, _, _ = identify_fingers([*rest, piece, little])
+        taken = any(c is piece for c in found.values())
+        assert taken == (not rule)
+        if rule:
+            assert found["little"] is little and found["middle"] is middle
+
+    def test_in_line_behind_is_symmetric_and_needs_both_conditions(self):
+        from xrayjoints.axes import _in_line_behind
+
+        tips = np.array([[0.0, 0.0], [100.0, 5.0], [-50.0, 30.0], [0.0, 40.0]])
+        dirs = np.tile([1.0, 0.0], (4, 1))
+        b = _in_line_behind(tips, dirs, np.full(4, 20.0))
+        assert (b == b.T).all() and not b.diagonal().any()
+        assert b[0, 1]  # 100 px behind, 5 px off the line
+        assert not b[0, 3]  # beside it, not behind
+        assert not b[2, 3]  # 50 px proximal, but 10 px off the line (IN_LINE: 10 px)
+        # tip 2's branch ends at (-5, 30): tip 3 lies 11 px past that end, on its far side
+        ends = np.array([[60.0, 0.0], [160.0, 5.0], [-5.0, 30.0], [60.0, 40.0]])
+        near = _in_line_behind(tips, dirs, np.full(4, 20.0), ends)
+        assert near[2, 3] and near[3, 2]
+        ends[2] = [5.0, 30.0]  # tip 3 now lies before that end: beside the digit, not past it
+        assert not _in_line_behind(tips, dirs, np.full(4, 20.0), ends)[2, 3]
+
     @given(st.integers(0, 2**32 - 1))
     @settings(max_examples=25, deadline=None)
     def test_bilinear_agrees_with_scipy(self, seed):

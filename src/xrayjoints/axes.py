@@ -586,16 +586,28 @@ def _best_set_of(cands: list[TipCandidate], size: int) -> tuple[list[TipCandidat
     dirs = np.array([c.direction for c in cands])
     gap = np.hypot(*(tips[:, None, :] - tips[None, :, :]).transpose(2, 0, 1))
     gap[np.arange(len(cands)), np.arange(len(cands))] = np.inf
+    ends = np.array([c.path[-1] for c in cands])
+    # two ends of one digit: one behind the other, or side by side closer than the two
+    # digits' half widths (two fingertips' midlines are at least that far apart)
+    one_digit = _in_line_behind(tips, dirs, widths, ends) | (
+        gap < 0.35 * (widths[:, None] + widths[None, :])
+    )
     w = widths[combos]  # (C, k)
     ii, jj = np.triu_indices(k, 1)
     if k > 1:
         min_gap = gap[combos[:, ii], combos[:, jj]].min(axis=1)
+        in_line = one_digit[combos[:, ii], combos[:, jj]].any(axis=1)
     else:
         min_gap = np.full(len(combos), np.inf)
-    # the tips stand apart, and none is much narrower than the others' median (a little
-    # finger's tip is at least 0.6 of it; a film's edge or a scanner's band can be far less)
-    ok = (min_gap >= 0.7 * np.median(w, axis=1)) & (
-        w.min(axis=1) >= NARROWEST * np.median(w, axis=1)
+        in_line = np.zeros(len(combos), bool)
+    # the tips stand apart, side by side (not one on the line behind another: a piece of
+    # a digit's own bones, cut off from its tip in the mask, is no second digit), and none
+    # is much narrower than the others' median (a little finger's tip is at least 0.6 of
+    # it; a film's edge or a scanner's band can be far less)
+    ok = (
+        (min_gap >= 0.7 * np.median(w, axis=1))
+        & ~in_line
+        & (w.min(axis=1) >= NARROWEST * np.median(w, axis=1))
     )
     d = dirs[combos]  # (C, k, 2)
     med = np.median(d, axis=1, keepdims=True)
@@ -617,6 +629,43 @@ def _best_set_of(cands: list[TipCandidate], size: int) -> tuple[list[TipCandidat
 
 #: No digit's tip is narrower than this share of the median tip width of its set.
 NARROWEST = 0.45
+#: A tip this close (in the other's widths) to the line running from another tip towards the
+#: palm lies behind that tip, on its own digit: the two cannot both be fingertips.
+IN_LINE = 0.5
+
+
+def _in_line_behind(
+    tips: np.ndarray, dirs: np.ndarray, widths: np.ndarray, ends: np.ndarray | None = None
+) -> np.ndarray:
+    """Pairs of tips of which one lies on the other's digit, behind its tip (symmetric).
+
+    Tip j lies behind tip i when it is proximal to it (along i's direction)
+    and within :data:`IN_LINE` widths (the narrower of the two tips' `widths`)
+    of the line through i along that direction; or when it lies just beyond
+    the proximal end of i's skeleton branch (`ends`), within i's width of it
+    and past it: the rest of i's digit, cut off from it in the mask at a joint
+    space.
+
+    Examples
+    --------
+    >>> tips = np.array([[10.0, 10.0], [60.0, 12.0], [12.0, 40.0]])
+    >>> dirs = np.array([[1.0, 0.0], [1.0, 0.0], [1.0, 0.0]])
+    >>> _in_line_behind(tips, dirs, np.full(3, 20.0)).astype(int).tolist()
+    [[0, 1, 0], [1, 0, 0], [0, 0, 0]]
+    """
+    rel = tips[None, :, :] - tips[:, None, :]  # [i, j]: from tip i to tip j
+    along = np.einsum("ijk,ik->ij", rel, dirs)
+    lateral = np.abs(rel[..., 0] * dirs[:, None, 1] - rel[..., 1] * dirs[:, None, 0])
+    # (the narrower of the two widths: the tip of two digits merged in the mask is twice as
+    # wide, and the second digit's tip, beside it, is no piece of it)
+    narrower = np.minimum(widths[:, None], widths[None, :])
+    behind = (along > 0) & (lateral < IN_LINE * narrower)
+    if ends is not None:
+        past = tips[None, :, :] - ends[:, None, :]  # from the end of i's branch to tip j
+        ahead = np.einsum("ijk,ik->ij", past, dirs)
+        behind |= (np.hypot(past[..., 0], past[..., 1]) < widths[:, None]) & (ahead > 0)
+    np.fill_diagonal(behind, False)
+    return behind | behind.T
 
 
 def _bilinear(img: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
