@@ -216,6 +216,41 @@ class TestAxes:
         if rule:
             assert found["little"] is little and found["middle"] is middle
 
+    @pytest.mark.parametrize("rule", [True, False])
+    def test_a_second_end_beside_a_tip_is_no_digit(self, monkeypatch, rule):
+        """Hard phantom 12039: a second end 13 px beside the thumb's tip was named index."""
+        from dataclasses import replace
+
+        from xrayjoints import axes
+
+        hm = digit_mask(self._silhouette(False), long_side=512)
+        cands = find_tips(hm)
+        fingers, _, _ = identify_fingers(cands)
+        little = fingers["little"]
+        med = float(np.median([c.tip_width for c in fingers.values()]))
+        # a broad thumb (as in 12039: 28 px against the others' 17) and a finger-wide twin
+        # beside its tip, further than 0.7 of the median width (the set's own spacing rule)
+        # but nearer than SAME_TIP of the two widths summed
+        thumb = replace(fingers["thumb"], width=1.5 * med, tip_width=1.5 * med)
+        gap = 0.78 * med
+        assert 0.7 * med < gap < axes.SAME_TIP * 2.5 * med
+        normal = np.array([-thumb.direction[1], thumb.direction[0]])
+        twin = replace(
+            thumb,
+            tip=thumb.tip + gap * normal,
+            path=thumb.path + gap * normal,
+            width=med,
+            tip_width=med,
+            score=min(little.score + 1.0, thumb.score - 0.1),
+        )
+        rest = [c for c in cands if c is not little and c is not fingers["thumb"]]
+        if not rule:
+            monkeypatch.setattr(axes, "SAME_TIP", 0.0)
+        found, _, _ = identify_fingers([*rest, thumb, twin, little])
+        assert any(c is twin for c in found.values()) == (not rule)
+        if rule:
+            assert found["thumb"] is thumb and found["little"] is little
+
     def test_in_line_behind_is_symmetric_and_needs_both_conditions(self):
         from xrayjoints.axes import _in_line_behind
 

@@ -590,7 +590,7 @@ def _best_set_of(cands: list[TipCandidate], size: int) -> tuple[list[TipCandidat
     # two ends of one digit: one behind the other, or side by side closer than the two
     # digits' half widths (two fingertips' midlines are at least that far apart)
     one_digit = _in_line_behind(tips, dirs, widths, ends) | (
-        gap < 0.35 * (widths[:, None] + widths[None, :])
+        gap < SAME_TIP * (widths[:, None] + widths[None, :])
     )
     w = widths[combos]  # (C, k)
     ii, jj = np.triu_indices(k, 1)
@@ -629,6 +629,8 @@ def _best_set_of(cands: list[TipCandidate], size: int) -> tuple[list[TipCandidat
 
 #: No digit's tip is narrower than this share of the median tip width of its set.
 NARROWEST = 0.45
+#: Two tips closer than this share of their summed widths are two ends of one digit.
+SAME_TIP = 0.35
 #: A tip this close (in the other's widths) to the line running from another tip towards the
 #: palm lies behind that tip, on its own digit: the two cannot both be fingertips.
 IN_LINE = 0.5
