@@ -111,6 +111,29 @@ class TestAxes:
         assert abs(ring[1] - centre) < 8  # on the ring's own midline, not the pair's
         assert 150 < ring[0] < 230
 
+    @pytest.mark.parametrize("rule", [True, False])
+    def test_two_fingertips_that_touch_are_both_found(self, monkeypatch, rule):
+        """Hard phantom 9109: the middle's and index's tips touch, and one skeleton branch runs
+        up one digit, across and down the other: neither tip is a free end."""
+        import cv2
+
+        from xrayjoints import axes
+
+        img = self._silhouette(False)
+        cv2.line(img, (330, 170), (415, 130), 0.5, 40)  # ring's and middle's tips joined
+        if not rule:  # without the split, the ring is lost: the test can fail
+            monkeypatch.setattr(axes, "_apex_legs", lambda path, dist: [])
+        hm = digit_mask(img, long_side=512)
+        fingers, side, _ = identify_fingers(find_tips(hm))
+        assert side == "left"
+        assert ("ring" in fingers) == rule
+        if rule:
+            assert set(fingers) == {"thumb", "index", "middle", "ring", "little"}
+            for name, top in (("ring", (170, 330)), ("middle", (130, 415))):
+                tip = fingers[name].tip / hm.scale
+                assert np.hypot(*(tip - top)) < 35  # at its own tip, not out on the bridge
+                assert fingers[name].direction[0] > 0.9  # and pointing down its own digit
+
     def test_two_hands_side_by_side_are_split(self):
         from xrayjoints.axes import split_hands
 
@@ -794,6 +817,33 @@ class TestMeasure:
             monkeypatch.setattr(M, "NEGATIVE_SKEW", skew_limit)
         m = measure(Radiograph(px, ph.spacing_mm, None, {}))
         assert m.inverted == (skew_limit is None)
+
+    @pytest.mark.parametrize("rule", [True, False])
+    def test_a_log_reading_that_inverted_a_positive_is_not_kept(self, monkeypatch, measured, rule):
+        """Hard phantom 9109: the log reading found "digits" only in the image inverted, with
+        fewer doubts than the positive reading, and its "tufts" darker than the ground."""
+        from copy import deepcopy
+
+        import xrayjoints.measure as M
+        from xrayjoints.errors import NoHandFoundError
+
+        def once(radiograph, pixels, params, *, log_scale, negative=False):
+            if negative:
+                raise NoHandFoundError("(not this test's subject)")
+            m = deepcopy(measured)
+            if log_scale:  # a reading of the positive as if it were a negative, without doubts
+                m.inverted, m.issues = True, [M._INVERTED]
+            else:
+                m.issues = [M.Issue("warning", "finger-missing", "the ring was not found")]
+            return m
+
+        monkeypatch.setattr(M, "_measure_once", once)
+        # 9109's log reading: its "tufts" as dark as the ground, the points beyond them darker
+        monkeypatch.setattr(M, "_tips_in_the_open", lambda m, px: -89.9 if m.inverted else 0.35)
+        if not rule:  # without the rule the log reading (fewer doubts) is kept
+            monkeypatch.setattr(M, "NONSENSE_OPEN", -np.inf)
+        m = measure(Radiograph(np.zeros((64, 64), np.float32), SPACING, None, {}))
+        assert m.inverted == (not rule)
 
     def test_params_validated(self):
         with pytest.raises(ValueError, match="band"):

@@ -143,17 +143,14 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
     )
     cands: list[TipCandidate] = []
     for i, row in enumerate(table.itertuples()):
-        if row.branch_type not in (0, 1):
-            continue
         path = sk.path_coordinates(i).astype(float)
-        nodes = sk.path(i)
-        ends = [nodes[0], nodes[-1]]
-        deg = [degrees[e] for e in ends]
-        options = []
-        if deg[0] == 1:
-            options.append(path)
-        if deg[1] == 1:
-            options.append(path[::-1])
+        options = _apex_legs(path, dist)
+        if row.branch_type in (0, 1):
+            nodes = sk.path(i)
+            if degrees[nodes[0]] == 1:
+                options.append(path)
+            if degrees[nodes[-1]] == 1:
+                options.append(path[::-1])
         for p in options:
             tip = p[0]
             length = float(np.sum(np.hypot(*np.diff(p, axis=0).T))) if len(p) > 1 else 0.0
@@ -179,6 +176,72 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
     cands = _drop_fork_stems(cands, extra) + extra
     cands.sort(key=lambda c: -c.score)
     return cands
+
+
+#: A skeleton branch that turns back by more than this (degrees) within a few digit widths runs
+#: over two fingertips that touch: it is split there, into two digits.
+APEX_TURN = 120.0
+
+
+def _apex_legs(path: np.ndarray, dist: np.ndarray) -> list[np.ndarray]:
+    """The two legs of a skeleton branch that turns back on itself, each from its own tip.
+
+    Two fingertips that touch in the mask join their digits' skeletons over
+    the top: one branch runs up one digit, across, and down the other, and
+    neither tip is a free end. Where the branch turns back by more than
+    :data:`APEX_TURN` degrees over a digit's width (away from its ends), it
+    is cut; each leg starts at its own most distal point near the cut (the
+    tip of its digit) and runs down it.
+
+    Parameters
+    ----------
+    path : ndarray, shape (K, 2)
+        The branch's (row, col) points.
+    dist : ndarray
+        Distance to the background of the mask.
+
+    Returns
+    -------
+    list of ndarray
+        Paths from a tip inwards (none when the branch does not turn back).
+
+    Examples
+    --------
+    >>> up = np.column_stack([np.arange(60.0, 0.0, -1.0), np.full(60, 10.0)])
+    >>> across = np.column_stack([np.full(10, 0.0), np.arange(11.0, 21.0)])
+    >>> down = np.column_stack([np.arange(1.0, 61.0), np.full(60, 20.0)])
+    >>> legs = _apex_legs(np.vstack([up, across, down]), np.full((80, 40), 4.0))
+    >>> [leg[0].tolist() for leg in legs], [leg[-1].tolist() for leg in legs]
+    ([[0.0, 12.0], [0.0, 18.0]], [[60.0, 10.0], [60.0, 20.0]])
+    """
+    n = len(path)
+    r = np.clip(np.round(path[:, 0]).astype(int), 0, dist.shape[0] - 1)
+    c = np.clip(np.round(path[:, 1]).astype(int), 0, dist.shape[1] - 1)
+    width = 2.0 * float(np.median(dist[r, c]))
+    k = max(4, round(3.0 * width))  # (the bridge between the tips is about a width long)
+    if n < 3 * k:  # each leg at least three widths long past the turn
+        return []
+    back, ahead = path[k:-k] - path[: -2 * k], path[2 * k :] - path[k:-k]
+    cos = np.sum(back * ahead, axis=1) / (
+        np.linalg.norm(back, axis=1) * np.linalg.norm(ahead, axis=1) + 1e-9
+    )
+    turn = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    if turn.max() <= APEX_TURN:
+        return []
+    apex = k + int(np.argmax(turn))
+    legs = []
+    for leg in (path[: apex + 1][::-1], path[apex:]):
+        # the leg's line, three to four and a half widths past the cut; its tip is its most
+        # distal point within three widths of the cut and near that line (not on the bridge)
+        a = leg[min(len(leg) - 1, k)]
+        d = leg[min(len(leg) - 1, k + k // 2)] - a
+        d /= np.hypot(*d) + 1e-9
+        near = leg[: k + 1]
+        off = np.abs((near[:, 0] - a[0]) * d[1] - (near[:, 1] - a[1]) * d[0])
+        on_line = np.flatnonzero(off < 0.3 * width)
+        j = int(on_line[np.argmin(near[on_line] @ d)]) if len(on_line) else 0
+        legs.append(leg[j:])
+    return legs
 
 
 def _free_length(half_widths: np.ndarray, tip_width: float) -> int:

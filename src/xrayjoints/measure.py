@@ -275,7 +275,8 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
             open_1, open_2 = _tips_in_the_open(result, pixels), _tips_in_the_open(again, pixels)
             fewer = _doubts(again) < _doubts(result) and open_2 <= open_1 + 0.1
             clearer = faint and _doubts(again) == _doubts(result) and open_2 < open_1 - 0.05
-            if not (fewer or clearer):
+            # (nor when its "tufts" are darker than the ground: a positive read inverted)
+            if not (fewer or clearer) or open_2 < NONSENSE_OPEN:
                 again = None
         if again is not None:
             again.issues.insert(0, _FAINT)
@@ -296,7 +297,7 @@ def _or_its_negative(
     compared with the image read inverted.
     """
     open_pos = _tips_in_the_open(result, pixels)
-    nonsense = open_pos < -0.2  # "tufts" darker than the ground
+    nonsense = open_pos < NONSENSE_OPEN  # "tufts" darker than the ground
     # a radiograph's grey levels are skewed towards the bright end (a large dark field of air
     # and a tail of bone); a negative's towards the dark end
     dark_tail = _skewness(pixels) < -NEGATIVE_SKEW
@@ -314,7 +315,7 @@ def _or_its_negative(
             if (
                 (dark_tail and d_neg < d_pos)
                 or (dark_tail and d_neg == d_pos and abs(open_neg) < open_pos)
-                or (nonsense and d_neg <= d_pos and open_neg > -0.2)
+                or (nonsense and d_neg <= d_pos and open_neg > NONSENSE_OPEN)
                 or d_neg + 2 * NEGATIVE_MARGIN <= d_pos
                 or (d_neg == 0 and d_pos >= NEGATIVE_MARGIN and abs(open_neg) <= open_pos + 0.1)
             ):
@@ -322,6 +323,9 @@ def _or_its_negative(
     return result
 
 
+#: A reading whose tips are this much darker than the ground (relative to their tufts) is
+#: nonsense: its "tufts" are darker than the ground (see :func:`_tips_in_the_open`).
+NONSENSE_OPEN = -0.2
 #: A negative reading replaces a positive one with at least this many fewer doubts.
 NEGATIVE_MARGIN = 2.0
 #: An image whose grey levels' skewness is below minus this looks like a negative (every one
