@@ -668,7 +668,11 @@ class TestMeasure:
         rg = Radiograph(ph.pixels, ph.spacing_mm, None, {})
         fixed = share(measure(rg))
         monkeypatch.setattr(M, "SOFT_RIM", np.inf)  # the pulps' level test only
-        assert fixed > 0.8 > 0.5 > share(measure(rg))
+        without = share(measure(rg))
+        # (the digits' widths across their skin make up for a part of the soft tissue lost)
+        assert fixed > 0.8 > without
+        monkeypatch.setattr(M, "SKIN_WIDER", np.inf)  # and the mask's widths only
+        assert without > 0.5 > share(measure(rg))
 
     def test_mottled_film_takes_its_threshold_from_the_soft_tissue(self, monkeypatch):
         """Film mottle lifts the image-wide threshold over the soft tissue; the pulp fixes it."""
@@ -693,9 +697,14 @@ class TestMeasure:
         rg = Radiograph(px, ph.spacing_mm, None, {})
         fixed = measure(rg)
         monkeypatch.setattr(M, "SOFT_RIM", np.inf)  # the pulps' test alone is enough here
-        assert share(measure(rg)) > 0.85
+        # (0.86 with the mask's widths; the little's width across its skin, 1.3 times its
+        # mask's, moves its MCP by 8 mm)
+        assert share(measure(rg)) > 0.8
         monkeypatch.setattr(M, "SOFT_CEILING", np.inf)  # the image-wide threshold only
-        assert share(fixed) > 0.85 > 0.3 > share(measure(rg))
+        worse = share(measure(rg))
+        assert share(fixed) > 0.8 > worse  # (the widths across the skin save some digits)
+        monkeypatch.setattr(M, "SKIN_WIDER", np.inf)  # and the mask's widths only
+        assert worse > 0.3 > share(measure(rg))
 
     def test_fingertip_just_short_of_a_film_edge_is_found(self, phantom, monkeypatch):
         """A bright film edge 3 mm beyond a fingertip must not hide the finger."""
@@ -766,6 +775,46 @@ class TestMeasure:
             _tips_in_the_open(measured, px)
         )
 
+    def test_tips_in_the_open_skip_axes_that_start_beyond_the_image(self, measured, phantom):
+        """Hard phantom 7022 as a negative: two axes started above the image, where the
+        clipped sample fell on a bright film border, and the right reading looked wrong."""
+        from copy import deepcopy
+
+        from xrayjoints.measure import _tips_in_the_open
+
+        px = np.asarray(phantom.pixels, np.float32)
+        outside = deepcopy(measured)
+        outside.axes["middle"].points[0] = (-6.0, outside.axes["middle"].points[0][1])
+        px_bright_top = px.copy()
+        px_bright_top[0] = 1.0  # a bright border along the top row
+        without = deepcopy(measured)
+        del without.axes["middle"]
+        assert _tips_in_the_open(outside, px_bright_top) == pytest.approx(
+            _tips_in_the_open(without, px_bright_top)
+        )
+
+    @pytest.mark.parametrize("limit", [None, np.inf])
+    def test_a_positive_is_not_inverted_for_finding_too_little(self, monkeypatch, phantom, limit):
+        """A bright-skewed image whose own reading finds only three digits: its inverted
+        reading may find more "digits" (the gaps between the fingers), and is not taken."""
+        import xrayjoints.measure as M
+
+        px = np.asarray(phantom.pixels, np.float32)
+        assert M._skewness(px) > M.POSITIVE_SKEW
+        real = M._find_fingers
+
+        def find(pixels, params, log_scale=False):
+            hm, fingers, side, conf, hands = real(px, params, log_scale)
+            if float(np.mean(pixels)) > 0.5:  # the inverted image: as if five digits were seen
+                return hm, fingers, side, conf, hands
+            return hm, dict(list(fingers.items())[:3]), side, conf, hands
+
+        monkeypatch.setattr(M, "_find_fingers", find)
+        if limit is not None:  # without the cue the inverted reading is taken
+            monkeypatch.setattr(M, "POSITIVE_SKEW", limit)
+        m = M._measure_once(Radiograph(px, SPACING, None, {}), px, MeasureParams(), log_scale=False)
+        assert m.inverted == (limit is not None)
+
     def test_soft_tissue_level_is_the_pulps_top_hat(self, phantom):
         from xrayjoints.axes import find_tips
         from xrayjoints.measure import _soft_tissue_level
@@ -819,6 +868,46 @@ class TestMeasure:
         assert m.inverted == (skew_limit is None)
 
     @pytest.mark.parametrize("rule", [True, False])
+    def test_digits_measured_across_their_skin_where_the_mask_kept_the_bones(
+        self, monkeypatch, rule
+    ):
+        """Hard phantom 9123: the mask of the ring and little holds their bones only (0.6 of
+        their width), and with those widths the joint spacing prior pulls their joints
+        together."""
+        import xrayjoints.measure as M
+
+        ph = make_phantom(9123, preset="hard")
+        if not rule:
+            monkeypatch.setattr(M, "SKIN_WIDER", np.inf)
+        m = measure(Radiograph(ph.pixels, ph.spacing_mm, None, {}))
+        err, _pres = landmark_errors(
+            m.landmarks_table("a"), ph.landmarks.assign(image="a"), {"a": ph.spacing_mm}
+        )
+        err = err[err.landmark != "CMC"]
+        share = (err.error_mm <= 2).mean()
+        assert (share > 0.9) if rule else (share < 0.7)
+        assert (m.axes["ring"].width > 95) == rule  # (mask: 76 px; across the skin: 102)
+
+    @given(
+        st.floats(40, 90),  # soft tissue width, px
+        st.floats(0.5, 0.8),  # bone over soft tissue width (the window: 2.5 mask widths)
+        st.floats(0.35, 0.7),  # soft tissue's level over the bone's (above SKIN_LEVEL)
+        st.floats(-0.3, 0.3),  # midline off the digit's centre, in bone widths
+    )
+    @settings(max_examples=30, deadline=None)
+    def test_skin_width_between_the_skin_edges(self, soft, bone, level, off):
+        from xrayjoints.axes import skin_width
+
+        img = np.full((260, 260), 0.05, np.float32)
+        c = 130.0
+        x = np.arange(260)
+        img[:, np.abs(x - c) <= soft / 2] = 0.05 + level * 0.9
+        img[:, np.abs(x - c) <= bone * soft / 2] = 0.95
+        line = np.column_stack([np.arange(10.0, 250.0), np.full(240, c + off * bone * soft / 2)])
+        found = skin_width(img, line, bone * soft)  # the mask kept the bone only
+        assert found == pytest.approx(soft, abs=3.0)  # (a pixel each side, and the grid)
+
+    @pytest.mark.parametrize("rule", [True, False])
     def test_a_log_reading_that_inverted_a_positive_is_not_kept(self, monkeypatch, measured, rule):
         """Hard phantom 9109: the log reading found "digits" only in the image inverted, with
         fewer doubts than the positive reading, and its "tufts" darker than the ground."""
@@ -841,6 +930,29 @@ class TestMeasure:
         # 9109's log reading: its "tufts" as dark as the ground, the points beyond them darker
         monkeypatch.setattr(M, "_tips_in_the_open", lambda m, px: -89.9 if m.inverted else 0.35)
         if not rule:  # without the rule the log reading (fewer doubts) is kept
+            monkeypatch.setattr(M, "NONSENSE_OPEN", -np.inf)
+        m = measure(Radiograph(np.zeros((64, 64), np.float32), SPACING, None, {}))
+        assert m.inverted == (not rule)
+
+    @pytest.mark.parametrize("rule", [True, False])
+    def test_a_nonsense_negative_reading_is_not_kept(self, monkeypatch, measured, rule):
+        """DHA 5245 on a large bright canvas: a very doubtful positive reading, and a negative
+        one without doubts whose "tufts" are darker than the ground."""
+        from copy import deepcopy
+
+        import xrayjoints.measure as M
+
+        def once(radiograph, pixels, params, *, log_scale, negative=False):
+            m = deepcopy(measured)
+            if negative:
+                m.inverted, m.issues = True, [M._INVERTED]
+            else:
+                m.issues = [M.Issue("warning", "joints-not-found", "x")] * 3
+            return m
+
+        monkeypatch.setattr(M, "_measure_once", once)
+        monkeypatch.setattr(M, "_tips_in_the_open", lambda m, px: -77.5 if m.inverted else 0.5)
+        if not rule:
             monkeypatch.setattr(M, "NONSENSE_OPEN", -np.inf)
         m = measure(Radiograph(np.zeros((64, 64), np.float32), SPACING, None, {}))
         assert m.inverted == (not rule)

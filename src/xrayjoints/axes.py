@@ -890,3 +890,84 @@ def track_axis(
     sigma = max(1.0, 0.25 * width / step)
     sm = np.column_stack([ndi.gaussian_filter1d(full[:, k], sigma, mode="nearest") for k in (0, 1)])
     return sm, len(ext)
+
+
+#: Where the digit's width is measured across its skin: these distances from the skeleton's tip
+#: along its midline, in (mask) widths (over the distal and middle phalanges).
+SKIN_STATIONS = (1.2, 1.6, 2.0, 2.4)
+#: The skin's edge is where a profile across the digit falls to this share of the way from the
+#: ground beside it up to the digit's brightest (its bone).
+SKIN_LEVEL = 0.25
+
+
+def skin_width(pixels: npt.NDArray[np.floating], midline: np.ndarray, width: float) -> float | None:
+    """The digit's width between its skin edges, measured on profiles across it.
+
+    A mask taken at a threshold of the soft tissue's contrast can keep little
+    more than the bones where that contrast is faint (a mottled or faded
+    film), and its width is then the bone's. Across the digit, the skin's
+    edge on each side is the outermost crossing of :data:`SKIN_LEVEL` of the
+    way from the ground on that side (the darkest within 1.25 widths) up to
+    the digit's brightest; the width is the median over
+    :data:`SKIN_STATIONS`.
+
+    Parameters
+    ----------
+    pixels : ndarray, shape (M, N)
+        Full-resolution, bone-bright image.
+    midline : ndarray, shape (K, 2)
+        The digit's midline from its skeleton's tip inwards (where it stands
+        alone in the mask), full resolution.
+    width : float
+        The digit's width in the mask, full-resolution pixels.
+
+    Returns
+    -------
+    float or None
+        None when the midline is too short for two stations, or no edge is seen.
+
+    Examples
+    --------
+    >>> img = np.zeros((200, 200), np.float32)
+    >>> img[:, 70:130] = 0.4  # soft tissue 60 px wide
+    >>> img[:, 85:115] = 1.0  # bone, 30 px wide: all the mask kept
+    >>> line = np.column_stack([np.arange(20.0, 180.0), np.full(160, 100.0)])
+    >>> abs(skin_width(img, line, 30.0) - 60) < 1.5
+    True
+    """
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(midline, axis=0).T))])
+    n = max(41, int(2.5 * width) | 1)
+    offs = np.linspace(-1.25 * width, 1.25 * width, n)
+    sigma = max(0.5, 0.02 * width / (offs[1] - offs[0]))
+    found = []
+    for station in SKIN_STATIONS:
+        s = station * width
+        if s + 0.2 * width > arc[-1]:
+            break
+        i = int(np.searchsorted(arc, s))
+        j0, j1 = max(0, i - 3), min(len(midline) - 1, i + 3)
+        t = midline[j1] - midline[j0]
+        t = t / (np.hypot(*t) + 1e-12)
+        normal = np.array([-t[1], t[0]])
+        p = midline[i]
+        prof = np.zeros(n)
+        for a in (-0.05 * width, 0.0, 0.05 * width):
+            q = p + a * t
+            rows, cols = q[0] + offs * normal[0], q[1] + offs * normal[1]
+            prof += ndi.map_coordinates(pixels, [rows, cols], order=1, mode="nearest")
+        v = ndi.gaussian_filter1d(prof / 3.0, sigma)
+        mid = n // 2
+        edges = []
+        for side in (v[mid::-1], v[mid:]):  # each from the midline outwards
+            g = int(np.argmin(side))
+            top = float(side[: g + 1].max())
+            level = float(side[g]) + SKIN_LEVEL * (top - float(side[g]))
+            above = np.flatnonzero(side[: g + 1] > level)
+            if g == 0 or not len(above):
+                break
+            k = int(above[-1])  # the outermost sample above the level, then interpolated
+            f = (side[k] - level) / max(float(side[k] - side[k + 1]), 1e-12)
+            edges.append((k + f) * (offs[1] - offs[0]))
+        if len(edges) == 2:
+            found.append(edges[0] + edges[1])
+    return float(np.median(found)) if len(found) >= 2 else None

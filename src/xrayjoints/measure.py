@@ -16,7 +16,15 @@ import numpy as np
 import pandas as pd
 
 from .anatomy import DIGIT_WIDTH_MM, FINGERS, JOINTS
-from .axes import DigitAxis, TipCandidate, find_tips, identify_fingers, split_hands, track_axis
+from .axes import (
+    DigitAxis,
+    TipCandidate,
+    find_tips,
+    identify_fingers,
+    skin_width,
+    split_hands,
+    track_axis,
+)
 from .errors import NoHandFoundError
 from .hand import HandMask, digit_mask
 from .io import Radiograph
@@ -311,11 +319,13 @@ def _or_its_negative(
             # of openness is negative, and as bad as a positive one of that size)
             open_pos = abs(open_pos)
             open_neg = _tips_in_the_open(neg, pixels)
+            if open_neg < NONSENSE_OPEN:
+                return result
             d_pos, d_neg = _doubts(result), _doubts(neg)
             if (
                 (dark_tail and d_neg < d_pos)
                 or (dark_tail and d_neg == d_pos and abs(open_neg) < open_pos)
-                or (nonsense and d_neg <= d_pos and open_neg > NONSENSE_OPEN)
+                or (nonsense and d_neg <= d_pos)
                 or d_neg + 2 * NEGATIVE_MARGIN <= d_pos
                 or (d_neg == 0 and d_pos >= NEGATIVE_MARGIN and abs(open_neg) <= open_pos + 0.1)
             ):
@@ -331,6 +341,8 @@ NEGATIVE_MARGIN = 2.0
 #: An image whose grey levels' skewness is below minus this looks like a negative (every one
 #: of 23 real films and 80 phantoms is skewed positively, by 0.25 or more).
 NEGATIVE_SKEW = 0.15
+#: ... and an image skewed positively by more than this is not inverted for finding too little.
+POSITIVE_SKEW = 0.25
 
 
 def _skewness(pixels: np.ndarray) -> float:
@@ -370,9 +382,9 @@ def _tips_in_the_open(m: Measurement, pixels: np.ndarray) -> float:
     A fingertip ends in the open: the axis starts in the background, about
     half a width beyond the skin. A reading whose "fingertips" lie in the palm
     (the ends of metacarpals taken for digits) starts its axes in soft tissue.
-    The mean over the digits of (beyond - ground) / (tuft - ground), with the
-    image's 5th percentile as ground (of the image as read: inverted for a
-    negative).
+    The mean over the digits (those whose TIP and axis start are in the picture) of
+    (beyond - ground) / (tuft - ground), with the image's 5th percentile as
+    ground (of the image as read: inverted for a negative).
     """
     if m.inverted:
         pixels = 1.0 - pixels
@@ -380,9 +392,14 @@ def _tips_in_the_open(m: Measurement, pixels: np.ndarray) -> float:
     ratios = []
     for finger, axis in m.axes.items():
         tuft = next((lm for lm in m.landmarks if lm.finger == finger and lm.name == "TUFT"), None)
-        if tuft is None or not len(axis.points):
+        # (nothing to see where the axis starts beyond the image, or for a digit cut by its
+        # border, which has no TIP)
+        cut = not any(lm.finger == finger and lm.name == "TIP" for lm in m.landmarks)
+        if tuft is None or cut or not len(axis.points):
             continue
-        r, c = np.clip(np.round(axis.points[0]).astype(int), 0, np.array(pixels.shape) - 1)
+        r, c = np.round(axis.points[0]).astype(int)
+        if not (0 <= r < pixels.shape[0] and 0 <= c < pixels.shape[1]):
+            continue
         ty = int(np.clip(round(tuft.y), 0, pixels.shape[0] - 1))
         tx = int(np.clip(round(tuft.x), 0, pixels.shape[1] - 1))
         inside = float(pixels[ty, tx]) - ground
@@ -412,7 +429,13 @@ def _measure_once(
         result.issues.append(inverted)
     hm, fingers, side, conf, hands = _find_fingers(pixels, params, log_scale)
     quality = sum(c.score for c in fingers.values())
-    if not negative and (len(fingers) < 5 or quality < 5 * 5.0):
+    # (never for an image whose grey levels are skewed to the bright end, as a radiograph's are:
+    # the inverted reading of a positive finds "digits" in the gaps between the fingers)
+    if (
+        not negative
+        and (len(fingers) < 5 or quality < 5 * 5.0)
+        and _skewness(pixels) < POSITIVE_SKEW
+    ):
         # perhaps a negative (inverted) radiograph: the hand dark on a bright ground
         hm_i, fingers_i, side_i, conf_i, hands_i = _find_fingers(1.0 - pixels, params, log_scale)
         quality_i = sum(c.score for c in fingers_i.values())
@@ -453,7 +476,8 @@ def _measure_once(
     # a digit's mask can be partly lost (touching neighbours, faint soft tissue): check each
     # width against the hand's other digits and the usual width ratios between digits
     expected = {f: DIGIT_WIDTH_MM[f][0] / DIGIT_WIDTH_MM["index"][0] for f in FINGERS}
-    unit = {f: c.width / hm.scale / expected[f] for f, c in fingers.items()}
+    seen = _digit_widths(pixels, fingers, hm.scale)
+    unit = {f: seen[f] / expected[f] for f in fingers}
     for finger in FINGERS:
         if finger not in fingers:
             result.issues.append(Issue("warning", "finger-missing", f"the {finger} was not found"))
@@ -470,12 +494,38 @@ def _measure_once(
             )
         others = [u for f, u in unit.items() if f != finger] or [unit[finger]]
         typical = float(np.median(others)) * expected[finger]
-        width = float(np.clip(cand.width / hm.scale, 0.8 * typical, 1.3 * typical))
+        width = float(np.clip(seen[finger], 0.8 * typical, 1.3 * typical))
         axis, marks, issues = _measure_digit(pixels, finger, cand, hm.scale, width, conf, params)
         result.axes[finger] = axis
         result.landmarks += marks
         result.issues += issues
     return result
+
+
+#: The skin's width replaces the mask's when it is this much wider.
+SKIN_WIDER = 1.2
+
+
+def _digit_widths(
+    pixels: np.ndarray, fingers: dict[str, TipCandidate], scale: float
+) -> dict[str, float]:
+    """The digits' widths, full resolution: their mask's, or between their skin edges.
+
+    Where a digit's mask kept little more than its bones (faint soft tissue),
+    the skin's edges seen across it (:func:`xrayjoints.axes.skin_width`) give
+    its width, when that is :data:`SKIN_WIDER` times the mask's or more. (A
+    smaller difference is left alone: where the soft tissue is faint beside a
+    bright bone, or a neighbour lies close, the profile's edges are less sure
+    than the mask's.)
+    """
+    out = {}
+    for f, c in fingers.items():
+        out[f] = c.width / scale
+        if c.free > 2:  # (else no midline of its own: two digits merged in the mask)
+            sw = skin_width(pixels, c.path[: c.free] / scale, out[f])
+            if sw is not None and sw > SKIN_WIDER * out[f]:
+                out[f] = sw
+    return out
 
 
 def _measure_digit(
