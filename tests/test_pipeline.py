@@ -957,6 +957,33 @@ class TestMeasure:
         m = measure(Radiograph(np.zeros((64, 64), np.float32), SPACING, None, {}))
         assert m.inverted == (not rule)
 
+    @pytest.mark.parametrize("limit", [None, np.inf])
+    def test_a_bright_skewed_image_is_never_read_as_a_negative(
+        self, monkeypatch, measured, phantom, limit
+    ):
+        """RSNA 1876 faded: its inverted reading had no doubts and tips as much in the open
+        as the positive reading's, which had three doubts."""
+        from copy import deepcopy
+
+        import xrayjoints.measure as M
+
+        def once(radiograph, pixels, params, *, log_scale, negative=False):
+            m = deepcopy(measured)
+            if negative:
+                m.inverted, m.issues = True, [M._INVERTED]
+            else:
+                m.issues = [M.Issue("warning", "joints-not-found", "x"), M._FAINT]
+            return m
+
+        monkeypatch.setattr(M, "_measure_once", once)
+        monkeypatch.setattr(M, "_tips_in_the_open", lambda m, px: 0.24 if m.inverted else 0.67)
+        px = np.asarray(phantom.pixels, np.float32)
+        assert M._skewness(px) > M.POSITIVE_SKEW
+        if limit is not None:
+            monkeypatch.setattr(M, "POSITIVE_SKEW", limit)
+        m = measure(Radiograph(px, SPACING, None, {}))
+        assert m.inverted == (limit is not None)
+
     def test_params_validated(self):
         with pytest.raises(ValueError, match="band"):
             MeasureParams(band=0.7)

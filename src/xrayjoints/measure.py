@@ -302,13 +302,18 @@ def _or_its_negative(
     A negative's bright gaps between the fingers can pass for digits (with cut
     tips and impossible joints). A doubtful or nonsensical reading, or any
     reading of an image whose grey levels are skewed to the dark end, is
-    compared with the image read inverted.
+    compared with the image read inverted; never the reading of an image
+    skewed to the bright end by more than :data:`POSITIVE_SKEW`, as every
+    radiograph is (a faded film's inverted reading can look the clearer).
     """
     open_pos = _tips_in_the_open(result, pixels)
     nonsense = open_pos < NONSENSE_OPEN  # "tufts" darker than the ground
     # a radiograph's grey levels are skewed towards the bright end (a large dark field of air
     # and a tail of bone); a negative's towards the dark end
-    dark_tail = _skewness(pixels) < -NEGATIVE_SKEW
+    skew = _skewness(pixels)
+    if skew > POSITIVE_SKEW:  # clearly a positive, however doubtful its reading
+        return result
+    dark_tail = skew < -NEGATIVE_SKEW
     if _doubts(result) > 0 or nonsense or dark_tail:
         try:
             neg = _measure_once(radiograph, pixels, params, log_scale=False, negative=True)
@@ -341,7 +346,7 @@ NEGATIVE_MARGIN = 2.0
 #: An image whose grey levels' skewness is below minus this looks like a negative (every one
 #: of 23 real films and 80 phantoms is skewed positively, by 0.25 or more).
 NEGATIVE_SKEW = 0.15
-#: ... and an image skewed positively by more than this is not inverted for finding too little.
+#: ... and an image skewed positively by more than this is never read as a negative.
 POSITIVE_SKEW = 0.25
 
 
