@@ -215,6 +215,8 @@ def _apex_legs(path: np.ndarray, dist: np.ndarray) -> list[np.ndarray]:
     ([[0.0, 12.0], [0.0, 18.0]], [[60.0, 10.0], [60.0, 20.0]])
     """
     n = len(path)
+    if n < 12:  # (three times the shortest turn's reach: no room for two legs)
+        return []
     r = np.clip(np.round(path[:, 0]).astype(int), 0, dist.shape[0] - 1)
     c = np.clip(np.round(path[:, 1]).astype(int), 0, dist.shape[1] - 1)
     width = 2.0 * float(np.median(dist[r, c]))
@@ -939,7 +941,8 @@ def skin_width(pixels: npt.NDArray[np.floating], midline: np.ndarray, width: flo
     n = max(41, int(2.5 * width) | 1)
     offs = np.linspace(-1.25 * width, 1.25 * width, n)
     sigma = max(0.5, 0.02 * width / (offs[1] - offs[0]))
-    found = []
+    # the sample points of every station's three parallel profiles, read in one call
+    pts = []
     for station in SKIN_STATIONS:
         s = station * width
         if s + 0.2 * width > arc[-1]:
@@ -949,13 +952,15 @@ def skin_width(pixels: npt.NDArray[np.floating], midline: np.ndarray, width: flo
         t = midline[j1] - midline[j0]
         t = t / (np.hypot(*t) + 1e-12)
         normal = np.array([-t[1], t[0]])
-        p = midline[i]
-        prof = np.zeros(n)
         for a in (-0.05 * width, 0.0, 0.05 * width):
-            q = p + a * t
-            rows, cols = q[0] + offs * normal[0], q[1] + offs * normal[1]
-            prof += ndi.map_coordinates(pixels, [rows, cols], order=1, mode="nearest")
-        v = ndi.gaussian_filter1d(prof / 3.0, sigma)
+            pts.append(midline[i] + a * t + offs[:, None] * normal[None, :])
+    if len(pts) < 6:
+        return None
+    q = np.concatenate(pts)
+    img = np.asarray(pixels, np.float32)
+    profiles = _bilinear(img, q[:, 0], q[:, 1]).reshape(-1, 3, n).mean(axis=1)
+    found = []
+    for v in ndi.gaussian_filter1d(profiles, sigma, axis=1):
         mid = n // 2
         edges = []
         for side in (v[mid::-1], v[mid:]):  # each from the midline outwards
