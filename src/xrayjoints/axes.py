@@ -33,7 +33,14 @@ from .anatomy import FINGERS
 from .hand import HandMask, border_band
 from .joints import BONE_SEARCH, bone_centre
 
-__all__ = ["DigitAxis", "TipCandidate", "find_tips", "identify_fingers", "track_axis"]
+__all__ = [
+    "DigitAxis",
+    "TipCandidate",
+    "find_tips",
+    "identify_fingers",
+    "skin_width",
+    "track_axis",
+]
 
 
 @dataclass
@@ -189,9 +196,10 @@ def _apex_legs(path: np.ndarray, dist: np.ndarray) -> list[np.ndarray]:
     Two fingertips that touch in the mask join their digits' skeletons over
     the top: one branch runs up one digit, across, and down the other, and
     neither tip is a free end. Where the branch turns back by more than
-    :data:`APEX_TURN` degrees over a digit's width (away from its ends), it
-    is cut; each leg starts at its own most distal point near the cut (the
-    tip of its digit) and runs down it.
+    :data:`APEX_TURN` degrees (between its directions over three digit widths
+    before and after a point), it is cut; each leg starts at its own most
+    distal point near the cut and near the leg's own line (the tip of its
+    digit, not the bridge between the two) and runs down it.
 
     Parameters
     ----------
@@ -696,8 +704,8 @@ def _best_set_of(cands: list[TipCandidate], size: int) -> tuple[list[TipCandidat
 NARROWEST = 0.45
 #: Two tips closer than this share of their summed widths are two ends of one digit.
 SAME_TIP = 0.35
-#: A tip this close (in the other's widths) to the line running from another tip towards the
-#: palm lies behind that tip, on its own digit: the two cannot both be fingertips.
+#: A tip this close (in the narrower tip's widths) to the line running from another tip towards
+#: the palm lies behind that tip, on its own digit: the two cannot both be fingertips.
 IN_LINE = 0.5
 
 

@@ -239,7 +239,8 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
     kept (with a ``faint-soft-tissue`` warning) when it is the clearer one.
     A reading still doubtful, or one of an image whose grey levels are skewed
     to the dark end, is compared with the image read as a negative (kept with
-    an ``inverted`` warning when that is the better reading).
+    an ``inverted`` warning when that is the better reading); an image skewed
+    to the bright end, as radiographs are, never is.
 
     Parameters
     ----------
@@ -344,7 +345,7 @@ NONSENSE_OPEN = -0.2
 #: A negative reading replaces a positive one with at least this many fewer doubts.
 NEGATIVE_MARGIN = 2.0
 #: An image whose grey levels' skewness is below minus this looks like a negative (every one
-#: of 23 real films and 80 phantoms is skewed positively, by 0.25 or more).
+#: of 23 real films and 160 phantoms is skewed positively, by 0.25 or more).
 NEGATIVE_SKEW = 0.15
 #: ... and an image skewed positively by more than this is never read as a negative.
 POSITIVE_SKEW = 0.25
