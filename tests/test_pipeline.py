@@ -916,7 +916,7 @@ class TestMeasure:
         import xrayjoints.measure as M
         from xrayjoints.errors import NoHandFoundError
 
-        def once(radiograph, pixels, params, *, log_scale, negative=False):
+        def once(radiograph, pixels, params, *, log_scale, negative=False, skew=None):
             if negative:
                 raise NoHandFoundError("(not this test's subject)")
             m = deepcopy(measured)
@@ -942,7 +942,7 @@ class TestMeasure:
 
         import xrayjoints.measure as M
 
-        def once(radiograph, pixels, params, *, log_scale, negative=False):
+        def once(radiograph, pixels, params, *, log_scale, negative=False, skew=None):
             m = deepcopy(measured)
             if negative:
                 m.inverted, m.issues = True, [M._INVERTED]
@@ -967,7 +967,7 @@ class TestMeasure:
 
         import xrayjoints.measure as M
 
-        def once(radiograph, pixels, params, *, log_scale, negative=False):
+        def once(radiograph, pixels, params, *, log_scale, negative=False, skew=None):
             m = deepcopy(measured)
             if negative:
                 m.inverted, m.issues = True, [M._INVERTED]

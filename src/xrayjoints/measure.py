@@ -261,12 +261,13 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
     pixels = np.asarray(radiograph.pixels, dtype=np.float32)
     if pixels.ndim != 2 or min(pixels.shape) < 32:
         raise NoHandFoundError(f"the image is too small to hold a hand ({pixels.shape})")
+    skew = _skewness(pixels)  # (once: every reading below asks for it)
     try:
-        result = _measure_once(radiograph, pixels, params, log_scale=False)
+        result = _measure_once(radiograph, pixels, params, log_scale=False, skew=skew)
     except NoHandFoundError:
         # the linear mask may have kept nothing finger-like of a faint film: the log one
         # is the last try
-        again = _measure_once(radiograph, pixels, params, log_scale=True)
+        again = _measure_once(radiograph, pixels, params, log_scale=True, skew=skew)
         again.issues.insert(0, _FAINT)
         return again
     faint = bool(result.meta.get("soft_threshold"))
@@ -277,7 +278,7 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
         # or as few when the soft tissue was faint and its fingertips end more clearly in
         # the background; never when its "fingertips" lie in the palm.
         try:
-            again = _measure_once(radiograph, pixels, params, log_scale=True)
+            again = _measure_once(radiograph, pixels, params, log_scale=True, skew=skew)
         except NoHandFoundError:
             again = None
         if again is not None:
@@ -291,12 +292,16 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
             again.issues.insert(0, _FAINT)
             result = again
     if not result.inverted:
-        result = _or_its_negative(radiograph, pixels, params, result)
+        result = _or_its_negative(radiograph, pixels, params, result, skew)
     return result
 
 
 def _or_its_negative(
-    radiograph: Radiograph, pixels: np.ndarray, params: MeasureParams, result: Measurement
+    radiograph: Radiograph,
+    pixels: np.ndarray,
+    params: MeasureParams,
+    result: Measurement,
+    skew: float,
 ) -> Measurement:
     """The reading of the image as a negative, when that is the better one; else `result`.
 
@@ -306,12 +311,12 @@ def _or_its_negative(
     compared with the image read inverted; never the reading of an image
     skewed to the bright end by more than :data:`POSITIVE_SKEW`, as every
     radiograph is (a faded film's inverted reading can look the clearer).
+    `skew` is the image's :func:`_skewness`.
     """
     open_pos = _tips_in_the_open(result, pixels)
     nonsense = open_pos < NONSENSE_OPEN  # "tufts" darker than the ground
     # a radiograph's grey levels are skewed towards the bright end (a large dark field of air
     # and a tail of bone); a negative's towards the dark end
-    skew = _skewness(pixels)
     if skew > POSITIVE_SKEW:  # clearly a positive, however doubtful its reading
         return result
     dark_tail = skew < -NEGATIVE_SKEW
@@ -420,19 +425,20 @@ def _measure_once(
     *,
     log_scale: bool,
     negative: bool = False,
+    skew: float | None = None,
 ) -> Measurement:
     """One reading of the image, with the digits' mask on a linear or a log grey scale.
 
     With `negative`, the image is read inverted (as a negative) outright;
     otherwise it is inverted only when its own reading finds too little and the
-    inverted one clearly more.
+    inverted one clearly more, and its grey levels (`skew`, their :func:`_skewness`,
+    computed here when not given) are not skewed to the bright end.
     """
     result = Measurement(spacing_mm=radiograph.spacing_mm)
-    inverted = _INVERTED
     if negative:
         pixels = 1.0 - pixels
         result.inverted = True
-        result.issues.append(inverted)
+        result.issues.append(_INVERTED)
     hm, fingers, side, conf, hands = _find_fingers(pixels, params, log_scale)
     quality = sum(c.score for c in fingers.values())
     # (never for an image whose grey levels are skewed to the bright end, as a radiograph's are:
@@ -440,7 +446,7 @@ def _measure_once(
     if (
         not negative
         and (len(fingers) < 5 or quality < 5 * 5.0)
-        and _skewness(pixels) < POSITIVE_SKEW
+        and (_skewness(pixels) if skew is None else skew) < POSITIVE_SKEW
     ):
         # perhaps a negative (inverted) radiograph: the hand dark on a bright ground
         hm_i, fingers_i, side_i, conf_i, hands_i = _find_fingers(1.0 - pixels, params, log_scale)
@@ -449,7 +455,7 @@ def _measure_once(
             pixels = 1.0 - pixels
             hm, fingers, side, conf, hands = hm_i, fingers_i, side_i, conf_i, hands_i
             result.inverted = True
-            result.issues.append(inverted)
+            result.issues.append(_INVERTED)
     if len(fingers) < 2:
         raise NoHandFoundError(
             "no hand found: fewer than two finger-like shapes (is this a PA hand radiograph?)"
