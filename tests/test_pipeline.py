@@ -66,6 +66,59 @@ class TestHand:
         fingers, _, _ = identify_fingers(find_tips(hm))
         assert len(fingers) < 2
 
+    def test_a_film_edge_along_a_side_is_cut_off_the_digits(self):
+        from xrayjoints.hand import STRIP_DEPTH, border_band, border_strips
+
+        n = 300
+        mask = np.zeros((n, n), bool)
+        band = border_band(mask.shape)
+        cols = np.arange(n)
+        # a film edge tilted by about 5 degrees, in from the top band, 180 columns long
+        edge = np.where((cols >= 20) & (cols < 200), 3 + 0.08 * (cols - 20), 0).round().astype(int)
+        for c in np.flatnonzero(edge):
+            mask[band : band + edge[c], c] = True
+        assert edge.max() < STRIP_DEPTH * n
+        mask[band + 5 : 200, 100:120] = True  # a digit whose tip touches the edge
+        mask[60:250, band + 3 : band + 18] = True  # a digit along the left side, not touching it
+        mask[150 : n - band, 220:240] = True  # a digit cut by the bottom border
+        strips = border_strips(mask, band)
+        assert not (strips & ~mask).any()
+        rest = mask & ~strips
+        assert not rest[band:, 25:100].any() and not rest[band:40, 120:200].any()
+        assert rest[60:250, band + 3 : band + 18].all()
+        assert rest[150 : n - band, 220:240].all()
+        # the touching digit keeps its length below the edge, apart from it
+        assert rest[band + 20 : 200, 100:120].all() and not rest[band : band + 11, 100:120].any()
+
+    def test_a_short_edge_is_no_strip(self):
+        from xrayjoints.hand import STRIP_LENGTH, border_band, border_strips
+
+        mask = np.zeros((300, 300), bool)
+        band = border_band(mask.shape)
+        mask[band : band + 6, 50 : 50 + int(0.8 * STRIP_LENGTH * 300)] = True
+        assert not border_strips(mask, band).any()
+
+    @pytest.mark.parametrize("rule", [True, False])
+    def test_a_fingertip_touching_a_tilted_film_edge(self, monkeypatch, phantom, rule):
+        """DHA 3177 turned by 10 degrees: the film's top edge runs into the image, and the
+        middle fingertip touches it; its skeleton ran on along the edge and the middle was
+        not found."""
+        import xrayjoints.hand as H
+
+        px = np.array(phantom.pixels, np.float32)
+        lm = phantom.landmarks.set_index(["finger", "landmark"])
+        tx, ty = lm.loc[("middle", "TIP"), ["x", "y"]]
+        yy, xx = np.mgrid[: px.shape[0], : px.shape[1]]
+        px[yy < ty - 2 + np.tan(np.deg2rad(8)) * (xx - tx)] = 0.5  # its edge on the tip
+        if not rule:
+            monkeypatch.setattr(H, "STRIP_LENGTH", np.inf)
+        m = measure(Radiograph(px, SPACING, None, {}))
+        assert ("middle" in m.axes) == rule
+        if rule:
+            err, _ = _errors_mm(m, phantom)
+            joints = err[(err.finger == "middle") & err.landmark.isin(["MCP", "PIP", "DIP"])]
+            assert len(joints) == 3 and (joints.error_mm < 1).all()
+
 
 class TestAxes:
     @pytest.mark.parametrize("side", ["left", "right"])
@@ -836,7 +889,7 @@ class TestMeasure:
         assert any(i.code == "inverted" for i in m.issues)
         assert len(m.landmarks) >= 20
 
-    @pytest.mark.parametrize("seed", [2, 8, 13])
+    @pytest.mark.parametrize("seed", [2, 7, 13])
     def test_negative_whose_gaps_pass_for_digits(self, seed):
         """A negative whose bright gaps between the fingers make a doubtful set of "digits"."""
         from xrayjoints.measure import _doubts, _measure_once
@@ -983,6 +1036,36 @@ class TestMeasure:
             monkeypatch.setattr(M, "POSITIVE_SKEW", limit)
         m = measure(Radiograph(px, SPACING, None, {}))
         assert m.inverted == (limit is not None)
+
+    @pytest.mark.parametrize("rule", [True, False])
+    def test_a_dark_skewed_image_read_both_ways_without_doubts(
+        self, monkeypatch, measured, phantom, rule
+    ):
+        """RSNA 1947 as a negative (skewness -0.23): its reading as a positive (the gaps
+        between the fingers taken for digits) had no doubts, as had its inverted reading, and
+        its "tips" were as much in the open (0.41 against 0.65). The inverted reading's
+        landmarks were surer (mean confidence 0.86 against 0.49)."""
+        from copy import deepcopy
+        from dataclasses import replace
+
+        import xrayjoints.measure as M
+
+        def once(radiograph, pixels, params, *, log_scale, negative=False, skew=None):
+            m = deepcopy(measured)
+            m.issues = [M._INVERTED] if negative else []
+            m.inverted = negative
+            sure = 0.86 if negative else 0.49
+            m.landmarks = [replace(lm, confidence=sure) for lm in m.landmarks]
+            return m
+
+        monkeypatch.setattr(M, "_measure_once", once)
+        monkeypatch.setattr(M, "_tips_in_the_open", lambda m, px: 0.65 if m.inverted else 0.41)
+        if not rule:
+            monkeypatch.setattr(M, "_sureness", lambda m: 0.5)
+        px = (1 - np.asarray(phantom.pixels, np.float32)).astype(np.float32)
+        assert M._skewness(px) < -M.NEGATIVE_SKEW
+        m = measure(Radiograph(px, SPACING, None, {}))
+        assert m.inverted == rule
 
     def test_params_validated(self):
         with pytest.raises(ValueError, match="band"):

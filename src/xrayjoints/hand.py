@@ -21,7 +21,7 @@ import numpy as np
 import numpy.typing as npt
 from skimage.filters import threshold_otsu
 
-__all__ = ["HandMask", "border_band", "digit_mask", "film_region", "to_work"]
+__all__ = ["HandMask", "border_band", "border_strips", "digit_mask", "film_region", "to_work"]
 
 #: Long side of the working image, pixels.
 WORK_LONG_SIDE = 512
@@ -123,6 +123,66 @@ def film_region(work: npt.NDArray[np.floating]) -> npt.NDArray[np.bool_] | None:
     return film.astype(bool)
 
 
+#: A strip along one side of the image (a film or collimation edge, a little tilted) is at most
+#: this share of the long side deep, from the border band in ...
+STRIP_DEPTH = 0.07
+#: ... and runs along the side for at least this share of the long side (digits crossing it
+#: included): far longer than any digit is wide.
+STRIP_LENGTH = 0.2
+
+
+def border_strips(mask: npt.NDArray[np.bool_], band: int) -> npt.NDArray[np.bool_]:
+    """The parts of a mask that run along an image side from its border band: film edges.
+
+    Along each side, every column (row, for the left and right sides) of the
+    mask is followed in from the border band. It is *thin* where the mask
+    there stops within :data:`STRIP_DEPTH` of the long side, *thick* where it
+    goes on (a digit that crosses the border or touches the strip) and
+    *empty* where the band's edge is background. A stretch of columns that are
+    not empty, with thin columns :data:`STRIP_LENGTH` of the long side long or
+    more, is a strip: its thin columns go, and in its thick ones the strip's
+    depth interpolated from the thin columns beside them, so that a digit
+    touching a film edge comes apart from it. A digit beside the border, with
+    background between, is never part of a strip.
+
+    Parameters
+    ----------
+    mask : ndarray of bool, shape (m, n)
+    band : int
+        Width of the border band (:func:`border_band`), which the mask leaves empty.
+
+    Returns
+    -------
+    ndarray of bool, shape (m, n)
+        The strips' pixels.
+    """
+    n = max(mask.shape)
+    depth = max(2, round(STRIP_DEPTH * n))
+    length = STRIP_LENGTH * n
+    out = np.zeros(mask.shape, bool)
+    for view, hit in (
+        (mask, out),
+        (mask[::-1], out[::-1]),
+        (mask.T, out.T),
+        (mask.T[::-1], out.T[::-1]),
+    ):
+        zone = view[band : band + depth + 1]
+        # how far each column's mask runs in from the band's edge (depth + 1: further)
+        run = np.where(zone.all(axis=0), depth + 1, np.argmin(zone, axis=0))
+        filled = run > 0
+        thin = filled & (run <= depth)
+        edges = np.flatnonzero(np.diff(np.r_[0, filled.astype(np.int8), 0]))
+        for lo, hi in zip(edges[::2], edges[1::2], strict=True):
+            cols = np.arange(lo, hi)
+            k = cols[thin[lo:hi]]
+            if len(k) < length:
+                continue
+            reach = np.where(thin[lo:hi], run[lo:hi], np.interp(cols, k, run[k]) + 1)
+            rows = np.arange(depth + 1)[:, None]
+            hit[band : band + depth + 1, lo:hi] |= rows < np.ceil(reach)[None, :]
+    return out
+
+
 #: What the dark surround leaves is a film when it fills this share of its convex hull.
 FILM_SOLIDITY = 0.93
 #: The mask's threshold is at least this share of the film's texture level.
@@ -209,8 +269,11 @@ def digit_mask(
         mask, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
     )
     # a film or collimation edge that runs along the image border would join every digit
-    # that touches the border into one frame: clear a thin band along the border
+    # that touches the border into one frame: clear a thin band along the border, and the
+    # strips that run along a side, a little tilted, just inside it (a film scanned askew,
+    # a tilted collimation field)
     band = border_band(mask.shape)
+    mask[border_strips(mask, band)] = 0
     mask[:band] = 0
     mask[-band:] = 0
     mask[:, :band] = 0

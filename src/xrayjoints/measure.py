@@ -335,7 +335,7 @@ def _or_its_negative(
             d_pos, d_neg = _doubts(result), _doubts(neg)
             if (
                 (dark_tail and d_neg < d_pos)
-                or (dark_tail and d_neg == d_pos and abs(open_neg) < open_pos)
+                or (dark_tail and d_neg == d_pos and _sureness(neg) > _sureness(result))
                 or (nonsense and d_neg <= d_pos)
                 or d_neg + 2 * NEGATIVE_MARGIN <= d_pos
                 or (d_neg == 0 and d_pos >= NEGATIVE_MARGIN and abs(open_neg) <= open_pos + 0.1)
@@ -385,6 +385,11 @@ _DOUBT = {
 def _doubts(m: Measurement) -> float:
     """How doubtful a reading is: its warnings, weighted by what they cost the digits."""
     return sum(_DOUBT.get(i.code, 0.0) for i in m.issues)
+
+
+def _sureness(m: Measurement) -> float:
+    """The mean confidence of a reading's landmarks (0 without any)."""
+    return float(np.mean([lm.confidence for lm in m.landmarks])) if m.landmarks else 0.0
 
 
 def _tips_in_the_open(m: Measurement, pixels: np.ndarray) -> float:
