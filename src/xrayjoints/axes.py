@@ -63,6 +63,10 @@ class TipCandidate:
         How finger-like the candidate is.
     cut : bool
         The digit runs off the image: its tip is not in the picture.
+    framed : bool
+        It is cut by a frame along the border (a collimation edge or film border
+        over its tip): its mask stops short of the border, and its bone's tip
+        may lie under the frame too.
     tip_width : float
         Width near the tip (where touching digits are still apart), working px.
     free : int
@@ -80,6 +84,7 @@ class TipCandidate:
     cut: bool = False
     tip_width: float = 0.0
     free: int = 0
+    framed: bool = False
 
 
 @dataclass
@@ -297,6 +302,7 @@ def _scored(
     # a digit cut by the border: its mask goes on, past the skeleton's end, into
     # the band along the border (a fingertip's mask stops at the skin first)
     cut = to_border < 1.2 * width and _runs_off(ctx.mask, tip, -direction, ctx.band)
+    framed = False
     outward = tip - ctx.centre
     pointing = float(np.dot(-direction, outward) / (np.hypot(*outward) + 1e-9))
     # a fingertip ends in the dark background; a digit's mask that merely stops
@@ -309,16 +315,51 @@ def _scored(
     # out must not hide a fingertip)
     beyond = min(_sample(ctx.work, tip - f * reach * direction) for f in BEYOND_TIP)
     tipness = (inside - beyond) / max(inside - ctx.ground, 1e-3)
+    if not cut and tipness < 0.15 and to_border < FRAME_REACH * width:
+        # a digit whose tip lies under a frame along the border (a collimation edge, a film
+        # border): its mask stops short of the band, and what lies beyond it, up to the
+        # border, is as bright as the digit (a fingertip ends in the dark ground)
+        framed = cut = _under_a_frame(ctx, tip, -direction, reach, inside)
     if cut:
         tipness = 0.5  # nothing to see beyond the border
     elif tipness < 0.15:
         return None
     score = min(length / width, 2.5) + 2.0 * pointing + 2.0 * min(tipness, 1.0)
-    return TipCandidate(tip, direction, width, length, path, score, cut=cut, tip_width=tip_width)
+    return TipCandidate(
+        tip, direction, width, length, path, score, cut=cut, tip_width=tip_width, framed=framed
+    )
 
 
 #: Where, in digit widths beyond the skeleton's tip, a fingertip's background is looked for.
 BEYOND_TIP = (0.7, 0.8, 0.9)
+#: A digit whose tip is this many widths from the border or less may be cut by a frame.
+FRAME_REACH = 3.0
+#: ... when nothing beyond its tip is darker than this share of the way from the ground to its
+#: inside.
+FRAME_LEVEL = 0.25
+
+
+def _under_a_frame(
+    ctx: _TipContext, tip: np.ndarray, outward: np.ndarray, reach: float, inside: float
+) -> bool:
+    """Whether all that lies beyond a digit's tip, up to the border band, is bright: a frame.
+
+    Walks from half a width beyond the skeleton's tip (past the digit's own
+    skin) to the band along the border; every point must be brighter than
+    halfway from the ground to the digit's inside.
+    """
+    h, w = ctx.mask.shape
+    u = outward / (np.linalg.norm(outward) + 1e-12)
+    p = tip + 0.5 * reach * u
+    level = ctx.ground + FRAME_LEVEL * (inside - ctx.ground)
+    b = ctx.band
+    for _ in range(2 * max(h, w)):
+        if not (b <= p[0] < h - b and b <= p[1] < w - b):
+            return True
+        if _sample(ctx.work, p) < level:
+            return False
+        p = p + u
+    return False
 
 
 def _contour_tips(ctx: _TipContext, found: list[TipCandidate]) -> list[TipCandidate]:

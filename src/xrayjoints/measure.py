@@ -578,6 +578,8 @@ def _measure_digit(
     issues += [Issue("warning", code, message) for code, message in found.warnings]
     if cand.cut:  # the "skin" found is the image border: no TIP, and a TUFT only clear of it
         found.positions.pop("TIP", None)
+        if cand.framed:  # (the frame over the tip may hide the bone's tip as well)
+            found.positions.pop("TUFT", None)
         if "TUFT" in found.positions:
             r, c = profile.point_at(found.positions["TUFT"])
             inside = min(r, c, pixels.shape[0] - 1 - r, pixels.shape[1] - 1 - c)
