@@ -961,6 +961,30 @@ class TestMeasure:
         assert (share > 0.9) if rule else (share < 0.7)
         assert (m.axes["ring"].width > 95) == rule  # (mask: 76 px; across the skin: 102)
 
+    @pytest.mark.parametrize("rule", [True, False])
+    def test_a_skin_width_wider_than_the_hand_allows_is_capped(self, monkeypatch, phantom, rule):
+        """RSNA 1848: the little's skin profile took in the ring's soft tissue (1.2 times its
+        mask width, as wide as the ring), and with that width the joint-spacing prior chose
+        dips too far apart (MCP off by 65 % of the finger's length)."""
+        import xrayjoints.measure as M
+        from xrayjoints.anatomy import DIGIT_WIDTH_MM
+
+        own = M._digit_widths
+
+        def too_wide(pixels, fingers, scale):
+            out = own(pixels, fingers, scale)
+            out["little"] *= 1.4  # (wider than the mask: read across the skin)
+            return out
+
+        monkeypatch.setattr(M, "_digit_widths", too_wide)
+        if not rule:
+            monkeypatch.setattr(M, "SKIN_ABOVE_TYPICAL", 1.3)
+        m = measure(Radiograph(phantom.pixels, SPACING, None, {}))
+        ratio = {f: DIGIT_WIDTH_MM[f][0] / DIGIT_WIDTH_MM["index"][0] for f in m.axes}
+        others = [m.axes[f].width / ratio[f] for f in m.axes if f != "little"]
+        typical = float(np.median(others)) * ratio["little"]
+        assert (m.axes["little"].width <= 1.1 * typical + 1e-6) == rule
+
     @given(
         st.floats(40, 90),  # soft tissue width, px
         st.floats(0.5, 0.8),  # bone over soft tissue width (the window: 2.5 mask widths)

@@ -511,7 +511,11 @@ def _measure_once(
             )
         others = [u for f, u in unit.items() if f != finger] or [unit[finger]]
         typical = float(np.median(others)) * expected[finger]
-        width = float(np.clip(seen[finger], 0.8 * typical, 1.3 * typical))
+        # (a width across the skin, wider than the mask's, may take in a neighbour's soft
+        # tissue: it may not make the digit much wider than the others say it is)
+        skin = seen[finger] > fingers[finger].width / hm.scale + 1e-6
+        high = SKIN_ABOVE_TYPICAL if skin else 1.3
+        width = float(np.clip(seen[finger], 0.8 * typical, max(high * typical, 0.8 * typical)))
         axis, marks, issues = _measure_digit(pixels, finger, cand, hm.scale, width, conf, params)
         result.axes[finger] = axis
         result.landmarks += marks
@@ -519,8 +523,10 @@ def _measure_once(
     return result
 
 
-#: The skin's width replaces the mask's when it is this much wider.
+#: The skin's width replaces the mask's when it is this much wider ...
 SKIN_WIDER = 1.2
+#: ... up to this share of the digit's width that the hand's other digits give.
+SKIN_ABOVE_TYPICAL = 1.1
 
 
 def _digit_widths(
