@@ -1168,4 +1168,5 @@ def test_real_rsna_reaches_the_recorded_level(real_data):
     pct = 100 * err.error_px / err.set_index(["image", "finger"]).index.map(length).to_numpy()
     n_manual = presence.in_manual.sum()
     assert len(err) / n_manual >= 0.98
-    assert (pct <= 3).sum() / n_manual >= 0.69
+    assert (pct <= 3).sum() / n_manual >= 0.70
+    assert pct.mean() <= 2.8  # (2.6: few gross errors; 3.3 with skin widths as wide as a neighbour)
