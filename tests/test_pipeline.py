@@ -693,6 +693,37 @@ class TestMeasure:
         m.issues.append(Issue("warning", "side-mismatch", "not a doubt about the digits"))
         assert _doubts(m) == 1.0
 
+    @given(st.floats(0.05, 20.0), st.floats(-0.05, 0.05), st.sampled_from(["middle", "little"]))
+    @settings(max_examples=30, deadline=None)
+    def test_a_finger_much_shorter_than_the_others_is_flagged(self, scale, jitter, odd):
+        """Hard phantom 13034: the middle's MCP was taken at its PIP, with no warning; its
+        MCP->TUFT length was 0.79 times what the other fingers gave."""
+        from xrayjoints.anatomy import BONE_LENGTHS_MM
+        from xrayjoints.measure import (
+            ODD_LENGTH,
+            Issue,
+            Landmark,
+            Measurement,
+            _doubts,
+            _odd_lengths,
+        )
+
+        def hand(factor):
+            out = []
+            for k, f in enumerate(["index", "middle", "ring", "little"]):
+                length = scale * sum(BONE_LENGTHS_MM[f][b][0] for b in ("P1", "P2", "P3"))
+                length *= (1 + jitter * (k - 1.5)) * (factor if f == odd else 1.0)
+                out += [Landmark(f, "MCP", 10.0 * k, 0.0, 1.0)]
+                out += [Landmark(f, "TUFT", 10.0 * k + 0.3 * length, length, 1.0)]
+            return out
+
+        assert _odd_lengths(hand(1.0)) == []  # any scale, a few % apart
+        short = _odd_lengths(hand(0.75))
+        assert [i.code for i in short] == ["implausible-length"] and odd in short[0].message
+        assert _odd_lengths(hand(ODD_LENGTH + 0.1))[0].message.split()[1] == odd
+        m = Measurement(issues=short)
+        assert _doubts(m) == 0.0 and isinstance(short[0], Issue)
+
     @pytest.mark.parametrize("gamma", [2.2, 2.6])
     def test_faint_soft_tissue_is_found_on_a_log_scale(self, gamma):
         """A steep grey scale hides the soft tissue from the linear mask; the log one finds it.

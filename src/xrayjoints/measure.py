@@ -8,6 +8,7 @@ The stages are :mod:`~xrayjoints.hand` (digit mask), :mod:`~xrayjoints.axes`
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -15,7 +16,7 @@ import cv2
 import numpy as np
 import pandas as pd
 
-from .anatomy import DIGIT_WIDTH_MM, FINGERS, JOINTS
+from .anatomy import BONE_LENGTHS_MM, DIGIT_WIDTH_MM, FINGERS, JOINTS
 from .axes import (
     DigitAxis,
     TipCandidate,
@@ -520,7 +521,50 @@ def _measure_once(
         result.axes[finger] = axis
         result.landmarks += marks
         result.issues += issues
+    result.issues += _odd_lengths(result.landmarks)
     return result
+
+
+#: A finger whose MCP->TUFT length is this many times longer or shorter than the hand's other
+#: fingers give for it (with the usual ratios between fingers) is measured wrong somewhere: on the
+#: 23 real films no finger is off by more than 1.08 times.
+ODD_LENGTH = 1.2
+
+
+def _odd_lengths(landmarks: list[Landmark]) -> list[Issue]:
+    """An ``implausible-length`` warning for each finger much longer or shorter than the others.
+
+    The fingers' MCP->TUFT lengths over their usual share of the index's
+    (adult bone lengths, :data:`~xrayjoints.anatomy.BONE_LENGTHS_MM`) agree
+    within a few percent in a hand; a finger whose joints were taken one
+    apart, or whose axis ran off into the palm, stands out. The warning marks
+    the finger for a look at the overlay; it does not count as a doubt of the
+    reading (:func:`_doubts`).
+    """
+    at = {(lm.finger, lm.name): (lm.x, lm.y) for lm in landmarks}
+    share = {}
+    for f in FINGERS[1:]:
+        if (f, "MCP") in at and (f, "TUFT") in at:
+            bones = sum(BONE_LENGTHS_MM[f][b][0] for b in ("P1", "P2", "P3"))
+            index = sum(BONE_LENGTHS_MM["index"][b][0] for b in ("P1", "P2", "P3"))
+            length = math.dist(at[(f, "MCP")], at[(f, "TUFT")])
+            share[f] = length / (bones / index)
+    if len(share) < 3:
+        return []
+    out = []
+    for f, v in share.items():
+        typical = float(np.median([u for g, u in share.items() if g != f]))
+        ratio = v / max(typical, 1e-9)
+        if not 1 / ODD_LENGTH <= ratio <= ODD_LENGTH:
+            out.append(
+                Issue(
+                    "warning",
+                    "implausible-length",
+                    f"the {f} (MCP to TUFT) is {ratio:.2f} times as long as the other fingers "
+                    "give; check the overlay",
+                )
+            )
+    return out
 
 
 #: The skin's width replaces the mask's when it is this much wider ...
