@@ -345,8 +345,8 @@ def _under_a_frame(
     """Whether all that lies beyond a digit's tip, up to the border band, is bright: a frame.
 
     Walks from half a width beyond the skeleton's tip (past the digit's own
-    skin) to the band along the border; every point must be brighter than
-    halfway from the ground to the digit's inside.
+    skin) to the band along the border; no point may be as dark as the ground
+    (:data:`FRAME_LEVEL` of the way from it to the digit's inside, or less).
     """
     h, w = ctx.mask.shape
     u = outward / (np.linalg.norm(outward) + 1e-12)

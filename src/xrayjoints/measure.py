@@ -514,9 +514,9 @@ def _measure_once(
         typical = float(np.median(others)) * expected[finger]
         # (a width across the skin, wider than the mask's, may take in a neighbour's soft
         # tissue: it may not make the digit much wider than the others say it is)
-        skin = seen[finger] > fingers[finger].width / hm.scale + 1e-6
+        skin = seen[finger] > cand.width / hm.scale + 1e-6
         high = SKIN_ABOVE_TYPICAL if skin else 1.3
-        width = float(np.clip(seen[finger], 0.8 * typical, max(high * typical, 0.8 * typical)))
+        width = float(np.clip(seen[finger], 0.8 * typical, high * typical))
         axis, marks, issues = _measure_digit(pixels, finger, cand, hm.scale, width, conf, params)
         result.axes[finger] = axis
         result.landmarks += marks
@@ -542,13 +542,12 @@ def _odd_lengths(landmarks: list[Landmark]) -> list[Issue]:
     reading (:func:`_doubts`).
     """
     at = {(lm.finger, lm.name): (lm.x, lm.y) for lm in landmarks}
-    share = {}
-    for f in FINGERS[1:]:
-        if (f, "MCP") in at and (f, "TUFT") in at:
-            bones = sum(BONE_LENGTHS_MM[f][b][0] for b in ("P1", "P2", "P3"))
-            index = sum(BONE_LENGTHS_MM["index"][b][0] for b in ("P1", "P2", "P3"))
-            length = math.dist(at[(f, "MCP")], at[(f, "TUFT")])
-            share[f] = length / (bones / index)
+    bones = {f: sum(BONE_LENGTHS_MM[f][b][0] for b in ("P1", "P2", "P3")) for f in FINGERS[1:]}
+    share = {
+        f: math.dist(at[(f, "MCP")], at[(f, "TUFT")]) / (bones[f] / bones["index"])
+        for f in FINGERS[1:]
+        if (f, "MCP") in at and (f, "TUFT") in at
+    }
     if len(share) < 3:
         return []
     out = []
