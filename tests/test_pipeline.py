@@ -724,6 +724,42 @@ class TestMeasure:
         m = Measurement(issues=short)
         assert _doubts(m) == 0.0 and isinstance(short[0], Issue)
 
+    @given(
+        st.lists(st.floats(-1, 1), min_size=5, max_size=60),
+        st.floats(0.01, 100),
+        st.floats(-10, 10),
+    )
+    @settings(max_examples=40, deadline=None)
+    def test_profile_noise_share_ignores_the_grey_scale(self, values, gain, offset):
+        from xrayjoints.measure import _noise_share
+
+        v = np.asarray(values)
+        assert _noise_share(gain * v + offset) == pytest.approx(_noise_share(v), rel=1e-6, abs=1e-9)
+
+    def test_faded_films_are_profiled_over_a_wider_band(self, monkeypatch):
+        """DHA faded to a quarter of its grey range, with noise: joints drowned in the noise of
+        the narrow band (67 % within 3 %; 81 % over the wider band)."""
+        import xrayjoints.measure as M
+
+        def share(seed, rule):
+            ph = make_phantom(seed, preset="hard", spacing_mm=SPACING)
+            rng = np.random.default_rng(0)
+            px = (0.35 + 0.25 * ph.pixels + rng.normal(0, 0.015, ph.pixels.shape)).astype(
+                np.float32
+            )
+            monkeypatch.setattr(M, "NOISY_PROFILE", 0.02 if rule else np.inf)
+            m = measure(Radiograph(px, SPACING, None, {}))
+            err, _ = landmark_errors(
+                m.landmarks_table("a"), ph.landmarks.assign(image="a"), {"a": SPACING}
+            )
+            kinds = ["MCP", "PIP", "DIP", "IP", "TUFT"]
+            good = err[err.landmark.isin(kinds) & (err.error_mm <= 2)]
+            return len(good) / ph.landmarks.landmark.isin(kinds).sum()
+
+        wide = np.mean([share(s, True) for s in (111, 112, 115)])
+        narrow = np.mean([share(s, False) for s in (111, 112, 115)])
+        assert wide >= narrow + 0.05
+
     @pytest.mark.parametrize("gamma", [2.2, 2.6])
     def test_faint_soft_tissue_is_found_on_a_log_scale(self, gamma):
         """A steep grey scale hides the soft tissue from the linear mask; the log one finds it.

@@ -566,6 +566,22 @@ def _odd_lengths(landmarks: list[Landmark]) -> list[Issue]:
     return out
 
 
+#: A profile whose sample-to-sample noise is more than this share of its range is noisy (as
+#: stored, the 23 real films give 0.008-0.016; faded copies 0.024-0.09) ...
+NOISY_PROFILE = 0.02
+#: ... and is sampled again over a band this many times as wide, with this many lines.
+NOISY_BAND = 2.0
+NOISY_LINES = 15
+
+
+def _noise_share(values: np.ndarray) -> float:
+    """Sample-to-sample noise of a profile (1.5 x median absolute step) over its 5-95 % range."""
+    if len(values) < 3:
+        return 0.0
+    lo, hi = np.percentile(values, [5, 95])
+    return 1.5 * float(np.median(np.abs(np.diff(values)))) / max(float(hi - lo), 1e-9)
+
+
 #: The skin's width replaces the mask's when it is this much wider ...
 SKIN_WIDER = 1.2
 #: ... up to this share of the digit's width that the hand's other digits give.
@@ -620,6 +636,12 @@ def _measure_digit(
     )
     step = max(0.5, 0.01 * width)
     profile = sample_profile(pixels, pts, band=params.band * width, step=step)
+    if _noise_share(profile.values) > NOISY_PROFILE:
+        # a faded or noisy film: the joint spaces drown in the noise of a narrow band; average
+        # over a band twice as wide (at the cost of blurring a slanted joint line a little)
+        profile = sample_profile(
+            pixels, pts, band=NOISY_BAND * params.band * width, step=step, lines=NOISY_LINES
+        )
     # the skeleton's tip, as arc length and in profile samples
     arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
     s_tip = float(arc[min(tip_index, len(arc) - 1)])
