@@ -720,7 +720,7 @@ class TestMeasure:
         assert _odd_lengths(hand(1.0)) == []  # any scale, a few % apart
         short = _odd_lengths(hand(0.75))
         assert [i.code for i in short] == ["implausible-length"] and odd in short[0].message
-        assert _odd_lengths(hand(ODD_LENGTH + 0.1))[0].message.split()[1] == odd
+        assert _odd_lengths(hand(1.2 * ODD_LENGTH))[0].message.split()[1] == odd
         m = Measurement(issues=short)
         assert _doubts(m) == 0.0 and isinstance(short[0], Issue)
 
