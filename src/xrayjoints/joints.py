@@ -147,6 +147,17 @@ def sample_profile(
     return Profile(s, acc / lines, pts)
 
 
+def profile_noise(values: npt.NDArray[np.floating]) -> float:
+    """A profile's noise: 1.5 times the median absolute step between neighbouring samples.
+
+    Examples
+    --------
+    >>> profile_noise(np.array([0.0, 1.0, 0.0, 1.0]))
+    1.5
+    """
+    return 1.5 * float(np.median(np.abs(np.diff(values)))) if len(values) > 1 else 0.0
+
+
 def _half_crossing(
     values: np.ndarray,
     s: np.ndarray,
@@ -212,7 +223,7 @@ def locate_landmarks(
         return out
     v = ndi.gaussian_filter1d(raw, max(0.5, 0.008 * width / ds))
     grad = np.gradient(ndi.gaussian_filter1d(raw, max(0.7, 0.02 * width / ds)), ds)
-    noise = float(np.median(np.abs(np.diff(raw)))) * 1.5 + 1e-6
+    noise = profile_noise(raw) + 1e-6
 
     # --- TIP: the first sustained rise from the background (beyond the skin) to soft tissue
     hi_tip = min(n - 2, tip_index + px(0.35))
@@ -759,7 +770,7 @@ def locate_cmc(
     win = max(1, round(0.1 * width / ds))
     dips = ndi.grey_closing(v, size=2 * win + 1) - v
     falls = -np.gradient(ndi.gaussian_filter1d(raw, max(0.7, 0.03 * width / ds))) * win
-    noise = float(np.median(np.abs(np.diff(raw)))) * 1.5 + 1e-6
+    noise = profile_noise(raw) + 1e-6
     contrast = float(np.percentile(v, 90) - np.percentile(v, 10)) + 1e-6
     contrast = max(contrast, 10 * noise)
     best, best_score, best_is_dip = None, 0.0, False

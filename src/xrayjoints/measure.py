@@ -35,6 +35,7 @@ from .joints import (
     centre_on_bone,
     locate_cmc,
     locate_landmarks,
+    profile_noise,
     refine_along,
     sample_profile,
     tuft_on_bone_line,
@@ -575,11 +576,11 @@ NOISY_LINES = 15
 
 
 def _noise_share(values: np.ndarray) -> float:
-    """Sample-to-sample noise of a profile (1.5 x median absolute step) over its 5-95 % range."""
+    """A profile's noise over its 5-95 % range (see :func:`~xrayjoints.joints.profile_noise`)."""
     if len(values) < 3:
         return 0.0
     lo, hi = np.percentile(values, [5, 95])
-    return 1.5 * float(np.median(np.abs(np.diff(values)))) / max(float(hi - lo), 1e-9)
+    return profile_noise(values) / max(float(hi - lo), 1e-9)
 
 
 #: The skin's width replaces the mask's when it is this much wider ...
