@@ -749,9 +749,7 @@ class TestMeasure:
             )
             monkeypatch.setattr(M, "NOISY_PROFILE", 0.02 if rule else np.inf)
             m = measure(Radiograph(px, SPACING, None, {}))
-            err, _ = landmark_errors(
-                m.landmarks_table("a"), ph.landmarks.assign(image="a"), {"a": SPACING}
-            )
+            err, _ = _errors_mm(m, ph)
             kinds = ["MCP", "PIP", "DIP", "IP", "TUFT"]
             good = err[err.landmark.isin(kinds) & (err.error_mm <= 2)]
             return len(good) / ph.landmarks.landmark.isin(kinds).sum()
@@ -988,9 +986,7 @@ class TestMeasure:
         assert not as_read.inverted and _doubts(as_read) > 0  # the gaps passed for digits
         m = measure(rg)
         assert m.inverted
-        err, pres = landmark_errors(
-            m.landmarks_table("a"), ph.landmarks.assign(image="a"), {"a": ph.spacing_mm}
-        )
+        err, pres = _errors_mm(m, ph)
         assert (err.error_mm <= 2).sum() / pres.in_manual.sum() > 0.85  # CMC included
 
     @pytest.mark.parametrize("skew_limit", [None, np.inf])
@@ -1020,9 +1016,7 @@ class TestMeasure:
         if not rule:
             monkeypatch.setattr(M, "SKIN_WIDER", np.inf)
         m = measure(Radiograph(ph.pixels, ph.spacing_mm, None, {}))
-        err, _pres = landmark_errors(
-            m.landmarks_table("a"), ph.landmarks.assign(image="a"), {"a": ph.spacing_mm}
-        )
+        err, _pres = _errors_mm(m, ph)
         err = err[err.landmark != "CMC"]
         share = (err.error_mm <= 2).mean()
         assert (share > 0.9) if rule else (share < 0.7)
