@@ -17,10 +17,12 @@ from xrayjoints.joints import (
     Profile,
     _mc_ratio,
     bone_centre,
+    centre_on_bone,
     gap_centre,
     locate_cmc,
     locate_landmarks,
     sample_profile,
+    skin_edges,
 )
 from xrayjoints.measure import MeasureParams, measure
 from xrayjoints.stats import lengths_from_landmarks
@@ -604,6 +606,65 @@ class TestJoints:
         offs = np.linspace(-10, 10, 41)
         assert bone_centre(np.ones(41), offs, 20.0) is None
 
+    @staticmethod
+    def _finger(width: float, bone: float, blur: float) -> tuple[np.ndarray, float]:
+        """A straight finger down the image: sharp skin, a bone with soft (blurred) edges."""
+        from scipy import ndimage as ndi
+
+        img = np.full((300, 400), 0.05, np.float32)
+        x, c = np.arange(400), 200.0
+        img[:, np.abs(x - c) <= width / 2] = 0.3
+        b = np.zeros_like(img)
+        b[:, np.abs(x - c) <= bone * width / 2] = 0.3
+        return img + ndi.gaussian_filter1d(b, blur, axis=1), c
+
+    @given(
+        st.floats(60, 150),  # the finger's width, px
+        st.floats(0.3, 0.45),  # the bone's width, in finger widths
+        st.floats(0.01, 0.08),  # its edges' blur, in finger widths
+        st.floats(-0.15, 0.15),  # the axis off the bone's middle, in finger widths
+    )
+    @settings(max_examples=40, deadline=None)
+    def test_centre_on_bone_inside_the_skin(self, width, bone, blur, off):
+        """An axis off to one side brings the skin's edge into the search window: it must not
+        pass for the bone's edge (the skin's step is the sharper)."""
+        img, c = self._finger(width, bone, blur * width)
+        pts = np.column_stack([np.arange(20.0, 280.0), np.full(260, c + off * width)])
+        prof = sample_profile(img, pts, band=0.1 * width, step=1.0)
+        _, col = centre_on_bone(img, prof, 130.0, width, inside_skin=True)
+        assert col == pytest.approx(c, abs=1.0)
+
+    def test_centre_on_bone_takes_the_skin_for_a_bone_edge_unless_told(self):
+        """What the test above guards against: without `inside_skin`, the skin's rise and the
+        bone's far edge are taken for the bone (this is right for a point in the palm)."""
+        width = 100.0
+        img, c = self._finger(width, 0.35, 3.0)
+        pts = np.column_stack([np.arange(20.0, 280.0), np.full(260, c - 0.15 * width)])
+        prof = sample_profile(img, pts, band=0.1 * width, step=1.0)
+        assert abs(centre_on_bone(img, prof, 130.0, width)[1] - c) > 0.1 * width
+        assert centre_on_bone(img, prof, 130.0, width, inside_skin=True)[1] == pytest.approx(
+            c, abs=1.0
+        )
+
+    @given(
+        st.floats(-6, 6),  # the digit's middle off the profile's
+        st.floats(6, 12),  # its half width
+        st.floats(0.35, 0.8),  # the soft tissue's level over the bone's (above SKIN_LEVEL)
+    )
+    def test_skin_edges_of_a_box_digit(self, centre, half, soft):
+        offs = np.linspace(-20, 20, 161)
+        v = np.where(np.abs(offs - centre) <= half, soft, 0.0)
+        v[np.abs(offs - centre) <= 0.4 * half] = 1.0
+        left, right = skin_edges(v, offs)
+        assert left == pytest.approx(centre - half, abs=0.3)
+        assert right == pytest.approx(centre + half, abs=0.3)
+
+    def test_skin_edges_none_on_a_side_that_only_rises(self):
+        offs = np.linspace(-20, 20, 41)
+        left, right = skin_edges(np.linspace(0.0, 1.0, 41), offs)  # darker to the left only
+        assert right is None
+        assert left == pytest.approx(-15.0, abs=0.6)
+
 
 class TestMeasure:
     def test_accuracy_on_a_phantom(self, measured, phantom):
@@ -785,7 +846,7 @@ class TestMeasure:
         except NoHandFoundError:
             return
         assert _doubts(m) <= _doubts(linear)
-        assert share(linear) < 0.3  # (and the log reading: above 0.45)
+        assert share(linear) < share(m) - 0.1  # (about 0.3 against 0.45 or more)
 
     def test_soft_tissue_just_outside_the_mask_lowers_its_threshold(self, monkeypatch):
         """A mottled film: the threshold cuts the soft tissue off, which then rims the mask."""
@@ -1211,8 +1272,8 @@ def test_real_images_reach_the_recorded_level(real_data):
     err, presence = landmark_errors(pd.concat(parts), manual[manual.landmark != "CMC"], spacing)
     n_manual = presence.in_manual.sum()
     assert len(err) / n_manual >= 0.95
-    assert (err.error_mm <= 2).sum() / n_manual >= 0.88
-    assert err.error_mm.median() <= 1.05
+    assert (err.error_mm <= 2).sum() / n_manual >= 0.90  # (86 of 95 points)
+    assert err.error_mm.median() <= 0.95
 
 
 def test_real_rsna_reaches_the_recorded_level(real_data):
@@ -1229,5 +1290,5 @@ def test_real_rsna_reaches_the_recorded_level(real_data):
     pct = 100 * err.error_px / err.set_index(["image", "finger"]).index.map(length).to_numpy()
     n_manual = presence.in_manual.sum()
     assert len(err) / n_manual >= 0.98
-    assert (pct <= 3).sum() / n_manual >= 0.70
+    assert (pct <= 3).sum() / n_manual >= 0.715
     assert pct.mean() <= 2.8  # (2.6: few gross errors; 3.3 with skin widths as wide as a neighbour)

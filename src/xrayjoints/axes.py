@@ -31,7 +31,7 @@ from scipy import ndimage as ndi
 
 from .anatomy import FINGERS
 from .hand import HandMask, border_band
-from .joints import BONE_SEARCH, bone_centre
+from .joints import BONE_SEARCH, bone_centre, skin_edges
 
 __all__ = [
     "DigitAxis",
@@ -946,9 +946,6 @@ def track_axis(
 #: Where the digit's width is measured across its skin: these distances from the skeleton's tip
 #: along its midline, in (mask) widths (over the distal and middle phalanges).
 SKIN_STATIONS = (1.2, 1.6, 2.0, 2.4)
-#: The skin's edge is where a profile across the digit falls to this share of the way from the
-#: ground beside it up to the digit's brightest (its bone).
-SKIN_LEVEL = 0.25
 
 
 def skin_width(pixels: npt.NDArray[np.floating], midline: np.ndarray, width: float) -> float | None:
@@ -957,10 +954,9 @@ def skin_width(pixels: npt.NDArray[np.floating], midline: np.ndarray, width: flo
     A mask taken at a threshold of the soft tissue's contrast can keep little
     more than the bones where that contrast is faint (a mottled or faded
     film), and its width is then the bone's. Across the digit, the skin's
-    edge on each side is the outermost crossing of :data:`SKIN_LEVEL` of the
-    way from the ground on that side (the darkest within 1.25 widths) up to
-    the digit's brightest; the width is the median over
-    :data:`SKIN_STATIONS`.
+    edges are those of :func:`xrayjoints.joints.skin_edges` (the ground on
+    each side is the darkest within 1.25 widths); the width is the median
+    over :data:`SKIN_STATIONS`.
 
     Parameters
     ----------
@@ -1010,18 +1006,7 @@ def skin_width(pixels: npt.NDArray[np.floating], midline: np.ndarray, width: flo
     profiles = _bilinear(img, q[:, 0], q[:, 1]).reshape(-1, 3, n).mean(axis=1)
     found = []
     for v in ndi.gaussian_filter1d(profiles, sigma, axis=1):
-        mid = n // 2
-        edges = []
-        for side in (v[mid::-1], v[mid:]):  # each from the midline outwards
-            g = int(np.argmin(side))
-            top = float(side[: g + 1].max())
-            level = float(side[g]) + SKIN_LEVEL * (top - float(side[g]))
-            above = np.flatnonzero(side[: g + 1] > level)
-            if g == 0 or not len(above):
-                break
-            k = int(above[-1])  # the outermost sample above the level, then interpolated
-            f = (side[k] - level) / max(float(side[k] - side[k + 1]), 1e-12)
-            edges.append((k + f) * (offs[1] - offs[0]))
-        if len(edges) == 2:
-            found.append(edges[0] + edges[1])
+        left, right = skin_edges(v, offs)
+        if left is not None and right is not None:
+            found.append(right - left)
     return float(np.median(found)) if len(found) >= 2 else None

@@ -446,6 +446,8 @@ def bone_centre(prof: np.ndarray, offs: np.ndarray, width: float) -> float | Non
     # the strongest pair of a rise and a fall a bone's width apart, wherever it lies in the
     # window (a bone beside the axis too), nearer the axis preferred
     il, ir, weight = _edge_pairs(offs, width)
+    if not len(il):  # (a window narrower than any bone)
+        return None
     rise, fall = g[il], g[ir]
     score = (rise - fall) * weight
     score[(rise <= 0) | (fall >= 0)] = -1.0  # valid scores are > 0
@@ -483,18 +485,87 @@ def _peak(g: np.ndarray, offs: np.ndarray, i: int) -> float:
     return float(offs[i])
 
 
+#: The skin's edge is where a profile across the digit falls to this share of the way from the
+#: ground beside it up to the digit's brightest (its bone).
+SKIN_LEVEL = 0.25
+#: A bone's edges lie at least this share of the digit's width inside its skin.
+SKIN_MARGIN = 0.05
+
+
+def skin_edges(v: np.ndarray, offs: np.ndarray) -> tuple[float | None, float | None]:
+    """Offsets of the skin's two edges on a (smoothed) profile across a digit.
+
+    From the profile's middle sample outwards on each side, the ground is the
+    darkest sample; the skin's edge is the outermost crossing, between the
+    middle and that ground, of :data:`SKIN_LEVEL` of the way from the ground
+    up to the brightest sample in between (interpolated). A side that only
+    falls from the middle, or never rises above its ground, has no edge (None).
+
+    Examples
+    --------
+    >>> offs = np.linspace(-20, 20, 41)
+    >>> v = np.where(np.abs(offs - 3) <= 10, 0.4, 0.0)  # soft tissue from -7 to 13
+    >>> v[np.abs(offs - 3) <= 4] = 1.0  # and its bone
+    >>> [round(e, 1) for e in skin_edges(v, offs)]
+    [-7.4, 13.4]
+    """
+    mid = len(v) // 2
+    step = float(offs[1] - offs[0])
+    out: list[float | None] = []
+    for sign, side in ((-1.0, v[mid::-1]), (1.0, v[mid:])):
+        g = int(np.argmin(side))
+        top = float(side[: g + 1].max())
+        level = float(side[g]) + SKIN_LEVEL * (top - float(side[g]))
+        above = np.flatnonzero(side[: g + 1] > level)
+        if g == 0 or not len(above):
+            out.append(None)
+            continue
+        k = int(above[-1])  # the outermost sample above the level, then interpolated
+        f = (side[k] - level) / max(float(side[k] - side[k + 1]), 1e-12)
+        out.append(float(offs[mid] + sign * (k + f) * step))
+    return out[0], out[1]
+
+
 def _centre_across(
-    pixels: npt.NDArray[np.floating], point: np.ndarray, normal: np.ndarray, width: float
+    pixels: npt.NDArray[np.floating],
+    point: np.ndarray,
+    normal: np.ndarray,
+    width: float,
+    inside_skin: bool = False,
 ) -> float | None:
-    """Offset along `normal` of the bone's middle on a profile across `point` (or None)."""
+    """Offset along `normal` of the bone's middle on a profile across `point` (or None).
+
+    With `inside_skin`, only edges :data:`SKIN_MARGIN` inside the skin's edges
+    (:func:`skin_edges` on a profile 2.5 widths long) count: where the axis runs
+    to one side of the bone, the skin's edge enters the search window, and
+    the step from the ground to soft tissue, sharper than a child's cortex,
+    would otherwise pass for the bone's edge.
+    """
     offs = np.linspace(-BONE_SEARCH * width, BONE_SEARCH * width, 61)
+    if inside_skin:
+        n = max(41, int(2.5 * width) | 1)
+        wide = np.linspace(-1.25 * width, 1.25 * width, n)
+        rows, cols = point[0] + wide * normal[0], point[1] + wide * normal[1]
+        v = ndi.map_coordinates(pixels, [rows, cols], order=1, mode="nearest")
+        v = ndi.gaussian_filter1d(v, max(0.5, 0.02 * width / (wide[1] - wide[0])))
+        left, right = skin_edges(v, wide)
+        lo = -math.inf if left is None else left + SKIN_MARGIN * width
+        hi = math.inf if right is None else right - SKIN_MARGIN * width
+        offs = offs[(offs > lo) & (offs < hi)]
+        if len(offs) < 9:
+            return None
     rows, cols = point[0] + offs * normal[0], point[1] + offs * normal[1]
     prof = ndi.map_coordinates(pixels, [rows, cols], order=1, mode="nearest")
     return bone_centre(prof, offs, width)
 
 
 def centre_on_bone(
-    pixels: npt.NDArray[np.floating], profile: Profile, s_at: float, width: float
+    pixels: npt.NDArray[np.floating],
+    profile: Profile,
+    s_at: float,
+    width: float,
+    *,
+    inside_skin: bool = False,
 ) -> np.ndarray:
     """Move a point of the axis across it to the middle of the bone.
 
@@ -502,6 +573,11 @@ def centre_on_bone(
     belongs midway between the bone's two cortical edges. Profiles across
     the axis just distal and proximal to `s_at` give each edge as the
     strongest rise and fall; their mean midpoint is the bone's centre.
+
+    With `inside_skin`, edges outside the skin's (:func:`skin_edges`) do not
+    count: for a joint of a free finger, whose skin lies close beside the
+    bone. (Not for a point in the palm, where the "ground" beside a bone is the
+    soft tissue between two metacarpals.)
 
     Returns
     -------
@@ -515,7 +591,7 @@ def centre_on_bone(
     normal = np.array([-t[1], t[0]])
     centres = []
     for ds in (-0.08 * width, 0.08 * width):
-        c = _centre_across(pixels, p + ds * t, normal, width)
+        c = _centre_across(pixels, p + ds * t, normal, width, inside_skin)
         if c is not None:
             centres.append(c)
     if not centres:

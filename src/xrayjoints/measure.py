@@ -668,7 +668,8 @@ def _measure_digit(
             continue
         at = found.positions[name]
         if name in JOINTS[finger]:
-            centred = centre_on_bone(pixels, profile, at, width)
+            # (the skin lies close beside a finger's bones; not so at the MCP, in the palm)
+            centred = centre_on_bone(pixels, profile, at, width, inside_skin=name != "MCP")
             r, col = refine_along(pixels, centred, profile.tangent_at(at), width)
         elif name == "TUFT":  # the bone's tip, on the bone's own midline
             r, col = centre_on_bone(pixels, profile, at, width)
