@@ -490,6 +490,9 @@ def _peak(g: np.ndarray, offs: np.ndarray, i: int) -> float:
 SKIN_LEVEL = 0.25
 #: A bone's edges lie at least this share of the digit's width inside its skin.
 SKIN_MARGIN = 0.05
+#: Half the window in which a bone's edges are looked for inside the skin, in digit widths: a
+#: condyle 0.6 widths wide, with the axis 0.15 widths to one side of it, is in.
+SKIN_BONE_SEARCH = 0.5
 
 
 def skin_edges(v: np.ndarray, offs: np.ndarray) -> tuple[float | None, float | None]:
@@ -539,10 +542,12 @@ def _centre_across(
     (:func:`skin_edges` on a profile 2.5 widths long) count: where the axis runs
     to one side of the bone, the skin's edge enters the search window, and
     the step from the ground to soft tissue, sharper than a child's cortex,
-    would otherwise pass for the bone's edge.
+    would otherwise pass for the bone's edge. The window is then
+    :data:`SKIN_BONE_SEARCH` rather than :data:`BONE_SEARCH` widths each way.
     """
     offs = np.linspace(-BONE_SEARCH * width, BONE_SEARCH * width, 61)
-    if inside_skin:
+    if inside_skin:  # (a wider window: the skin's edges bound it)
+        offs = np.linspace(-SKIN_BONE_SEARCH * width, SKIN_BONE_SEARCH * width, 75)
         n = max(41, int(2.5 * width) | 1)
         wide = np.linspace(-1.25 * width, 1.25 * width, n)
         rows, cols = point[0] + wide * normal[0], point[1] + wide * normal[1]
