@@ -606,6 +606,38 @@ class TestJoints:
         offs = np.linspace(-10, 10, 41)
         assert bone_centre(np.ones(41), offs, 20.0) is None
 
+    @given(
+        st.sampled_from(["thumb", "index", "little"]),
+        st.lists(st.floats(5.0, 400.0), min_size=3, max_size=14, unique=True),
+        st.lists(st.floats(0.01, 2.0), min_size=14, max_size=14),
+    )
+    @settings(max_examples=40, deadline=None)
+    def test_best_combination_is_the_loop_over_every_combination(self, finger, at, st_):
+        """The joints' choice, scored for all combinations at once, is the plain loop's."""
+        import math
+        from itertools import combinations
+
+        from xrayjoints.anatomy import JOINTS
+        from xrayjoints.joints import _J_OVER_WIDTH, _LOG_J_SD, _REL_PRIOR, _best_combination
+
+        s = np.sort(np.asarray(at))
+        cand = list(range(len(s)))
+        strength = dict(zip(cand, st_, strict=False))
+        width, s_tip = 30.0, 0.0
+        best, best_score = None, -math.inf
+        for combo in combinations(cand, len(JOINTS[finger])):
+            seg = np.diff([s_tip, *[s[i] for i in combo]])
+            if np.any(seg < 0.12 * width):
+                continue
+            total = float(seg.sum())
+            rel = seg[::-1] / total
+            z2 = sum(((rel[k] - mu) / sd) ** 2 for k, (mu, sd) in enumerate(_REL_PRIOR[finger]))
+            zj = (math.log(total / width) - math.log(_J_OVER_WIDTH[finger])) / _LOG_J_SD
+            score = 1.5 * sum(math.log(strength[i] + 0.05) for i in combo) - 0.5 * (z2 + zj**2)
+            if score > best_score + 1e-9:
+                best, best_score = combo, score
+        assert _best_combination(cand, strength, s, s_tip, width, finger) == best
+
     @staticmethod
     def _finger(width: float, bone: float, blur: float) -> tuple[np.ndarray, float]:
         """A straight finger down the image: sharp skin, a bone with soft (blurred) edges."""

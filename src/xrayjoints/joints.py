@@ -291,23 +291,8 @@ def locate_landmarks(
             ("joints-not-found", f"the {finger} shows {len(cand)} joint spaces, not {len(joints)}")
         )
         return out
-    best, best_score = None, -math.inf
     priors = _REL_PRIOR[finger]
-    j_over_w = _J_OVER_WIDTH[finger]
-    for combo in combinations(cand, len(joints)):  # sorted distal -> proximal
-        pos = [s[i] for i in combo]
-        seg = np.diff([s_tip, *pos])  # J_last ... J1 (distal first)
-        if np.any(seg < 0.12 * width):
-            continue
-        total = float(seg.sum())
-        rel = seg[::-1] / total  # J1, J2, (J3)
-        z2 = sum(((rel[k] - mu) / sd) ** 2 for k, (mu, sd) in enumerate(priors))
-        zj = (math.log(total / width) - math.log(j_over_w)) / _LOG_J_SD
-        fit = -0.5 * (z2 + zj * zj)
-        evidence = sum(math.log(strength[i] + 0.05) for i in combo)
-        score = 1.5 * evidence + fit
-        if score > best_score:
-            best, best_score = combo, score
+    best = _best_combination(cand, strength, s, s_tip, width, finger)
     if best is None:
         out.warnings.append(("joints-not-found", f"no plausible joint spacing on the {finger}"))
         return out
@@ -345,6 +330,57 @@ def locate_landmarks(
         ev = 1 - math.exp(-strength[i] / 0.15)
         out.confidence[name] = float(np.clip(ev * (0.5 + 0.5 * fit_conf), 0.01, 1.0))
     return out
+
+
+def _best_combination(
+    cand: list[int],
+    strength: dict[int, float],
+    s: np.ndarray,
+    s_tip: float,
+    width: float,
+    finger: str,
+) -> tuple[int, ...] | None:
+    """The candidate dips (distal first) that best make the digit's joints, or None.
+
+    Every combination of as many dips as the digit has joints, sorted distal to
+    proximal, is scored by the evidence of its dips (the log of their
+    strength) and the fit of its segment lengths to the priors: the relative
+    lengths (all but the last, which the others give) and the digit's length
+    over its width. Segments shorter
+    than 0.12 widths are impossible. (All combinations at once: at 25
+    candidates and three joints they are 2300, on every digit of every image.)
+    """
+    priors = _REL_PRIOR[finger]
+    idx = _combinations(len(cand), len(JOINTS[finger]))
+    if not len(idx):
+        return None
+    at = np.asarray(cand)
+    pos = s[at[idx]]
+    seg = np.diff(np.column_stack([np.full(len(idx), s_tip), pos]), axis=1)  # distal first
+    ok = (seg >= 0.12 * width).all(axis=1)
+    if not ok.any():
+        return None
+    total = np.where(ok, seg.sum(axis=1), width)
+    rel = seg[:, ::-1][:, : len(priors)] / total[:, None]  # J1, (J2): the last follows
+    mu = np.array([m for m, _ in priors])
+    sd = np.array([d for _, d in priors])
+    z2 = (((rel - mu) / sd) ** 2).sum(axis=1)
+    zj = (np.log(total / width) - math.log(_J_OVER_WIDTH[finger])) / _LOG_J_SD
+    evidence = np.log(np.array([strength[i] for i in cand]) + 0.05)[idx].sum(axis=1)
+    score = np.where(ok, 1.5 * evidence - 0.5 * (z2 + zj * zj), -np.inf)
+    return tuple(int(i) for i in at[idx[int(np.argmax(score))]])
+
+
+_COMBINATIONS: dict[tuple[int, int], np.ndarray] = {}
+
+
+def _combinations(n: int, k: int) -> np.ndarray:
+    """Every combination of k of range(n), in :func:`itertools.combinations` order (cached)."""
+    hit = _COMBINATIONS.get((n, k))
+    if hit is None:
+        flat = np.fromiter((i for c in combinations(range(n), k) for i in c), dtype=np.intp)
+        hit = _COMBINATIONS[(n, k)] = flat.reshape(-1, k)
+    return hit
 
 
 #: A relative length this many prior SDs from the paper's mean is impossible, not doubtful:
