@@ -350,16 +350,17 @@ def _under_a_frame(
     """
     h, w = ctx.mask.shape
     u = outward / (np.linalg.norm(outward) + 1e-12)
-    p = tip + 0.5 * reach * u
     level = ctx.ground + FRAME_LEVEL * (inside - ctx.ground)
     b = ctx.band
-    for _ in range(2 * max(h, w)):
-        if not (b <= p[0] < h - b and b <= p[1] < w - b):
-            return True
-        if _sample(ctx.work, p) < level:
-            return False
-        p = p + u
-    return False
+    # one pixel apart, from half a width beyond the tip to the band (all in one call)
+    p = tip + 0.5 * reach * u + np.arange(2 * max(h, w))[:, None] * u[None, :]
+    out = ~((b <= p[:, 0]) & (p[:, 0] < h - b) & (b <= p[:, 1]) & (p[:, 1] < w - b))
+    if not out.any():
+        return False
+    p = p[: int(np.argmax(out))]
+    if not len(p):
+        return True
+    return bool(ndi.map_coordinates(ctx.work, p.T, order=1, mode="nearest").min() >= level)
 
 
 def _contour_tips(ctx: _TipContext, found: list[TipCandidate]) -> list[TipCandidate]:
