@@ -346,9 +346,9 @@ def _best_combination(
     proximal, is scored by the evidence of its dips (the log of their
     strength) and the fit of its segment lengths to the priors: the relative
     lengths (all but the last, which the others give) and the digit's length
-    over its width. Segments shorter
-    than 0.12 widths are impossible. (All combinations at once: at 25
-    candidates and three joints they are 2300, on every digit of every image.)
+    over its width. Segments shorter than 0.12 widths are impossible. (All
+    combinations at once: at 25 candidates and three joints they are 2300, on
+    every digit of every reading.)
     """
     priors = _REL_PRIOR[finger]
     idx = _combinations(len(cand), len(JOINTS[finger]))
