@@ -31,7 +31,7 @@ from scipy import ndimage as ndi
 
 from .anatomy import FINGERS
 from .hand import HandMask, border_band
-from .joints import BONE_SEARCH, bone_centre, skin_edges
+from .joints import BONE_SEARCH, bone_centre, skin_edges, skin_grid
 
 __all__ = [
     "DigitAxis",
@@ -984,9 +984,8 @@ def skin_width(pixels: npt.NDArray[np.floating], midline: np.ndarray, width: flo
     True
     """
     arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(midline, axis=0).T))])
-    n = max(41, int(2.5 * width) | 1)
-    offs = np.linspace(-1.25 * width, 1.25 * width, n)
-    sigma = max(0.5, 0.02 * width / (offs[1] - offs[0]))
+    offs, sigma = skin_grid(width)
+    n = len(offs)
     # the sample points of every station's three parallel profiles, read in one call
     pts = []
     for station in SKIN_STATIONS:

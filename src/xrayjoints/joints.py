@@ -531,6 +531,16 @@ SKIN_MARGIN = 0.05
 SKIN_BONE_SEARCH = 0.5
 
 
+def skin_grid(width: float) -> tuple[np.ndarray, float]:
+    """Offsets of a profile across a digit for :func:`skin_edges`, and its smoothing.
+
+    1.25 widths each way, about a sample a pixel; the smoothing (Gaussian sigma, in samples)
+    is 0.02 widths.
+    """
+    offs = np.linspace(-1.25 * width, 1.25 * width, max(41, int(2.5 * width) | 1))
+    return offs, max(0.5, 0.02 * width / float(offs[1] - offs[0]))
+
+
 def skin_edges(v: np.ndarray, offs: np.ndarray) -> tuple[float | None, float | None]:
     """Offsets of the skin's two edges on a (smoothed) profile across a digit.
 
@@ -581,15 +591,14 @@ def _centre_across(
     would otherwise pass for the bone's edge. The window is then
     :data:`SKIN_BONE_SEARCH` rather than :data:`BONE_SEARCH` widths each way.
     """
-    offs = np.linspace(-BONE_SEARCH * width, BONE_SEARCH * width, 61)
-    if inside_skin:  # (a wider window: the skin's edges bound it)
+    if not inside_skin:
+        offs = np.linspace(-BONE_SEARCH * width, BONE_SEARCH * width, 61)
+    else:  # (a wider window: the skin's edges bound it)
         offs = np.linspace(-SKIN_BONE_SEARCH * width, SKIN_BONE_SEARCH * width, 75)
-        n = max(41, int(2.5 * width) | 1)
-        wide = np.linspace(-1.25 * width, 1.25 * width, n)
+        wide, sigma = skin_grid(width)
         rows, cols = point[0] + wide * normal[0], point[1] + wide * normal[1]
         v = ndi.map_coordinates(pixels, [rows, cols], order=1, mode="nearest")
-        v = ndi.gaussian_filter1d(v, max(0.5, 0.02 * width / (wide[1] - wide[0])))
-        left, right = skin_edges(v, wide)
+        left, right = skin_edges(ndi.gaussian_filter1d(v, sigma), wide)
         lo = -math.inf if left is None else left + SKIN_MARGIN * width
         hi = math.inf if right is None else right - SKIN_MARGIN * width
         offs = offs[(offs > lo) & (offs < hi)]
