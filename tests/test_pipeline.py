@@ -1323,4 +1323,4 @@ def test_real_rsna_reaches_the_recorded_level(real_data):
     n_manual = presence.in_manual.sum()
     assert len(err) / n_manual >= 0.98
     assert (pct <= 3).sum() / n_manual >= 0.715
-    assert pct.mean() <= 2.8  # (2.6: few gross errors; 3.3 with skin widths as wide as a neighbour)
+    assert pct.mean() <= 2.8  # (2.5: few gross errors; 3.3 with skin widths as wide as a neighbour)
