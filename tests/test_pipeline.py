@@ -824,9 +824,13 @@ class TestMeasure:
     )
     @settings(max_examples=40, deadline=None)
     def test_profile_noise_share_ignores_the_grey_scale(self, values, gain, offset):
+        from hypothesis import assume
+
         from xrayjoints.measure import _noise_share
 
         v = np.asarray(values)
+        # (a range below the float resolution at the offset is lost in the addition itself)
+        assume(np.ptp(v) > 1e-6)
         assert _noise_share(gain * v + offset) == pytest.approx(_noise_share(v), rel=1e-6, abs=1e-9)
 
     def test_faded_films_are_profiled_over_a_wider_band(self, monkeypatch):
