@@ -547,8 +547,9 @@ def skin_edges(v: np.ndarray, offs: np.ndarray) -> tuple[float | None, float | N
     From the profile's middle sample outwards on each side, the ground is the
     darkest sample; the skin's edge is the outermost crossing, between the
     middle and that ground, of :data:`SKIN_LEVEL` of the way from the ground
-    up to the brightest sample in between (interpolated). A side that only
-    falls from the middle, or never rises above its ground, has no edge (None).
+    up to the brightest sample in between (interpolated). A side whose darkest
+    sample is the middle itself (it only rises outwards: no ground beside the
+    digit), or that never rises above its ground, has no edge (None).
 
     Examples
     --------
