@@ -425,6 +425,33 @@ class TestAxes:
         i = int(np.argmin(np.abs(free[:, 0] - 220)))
         assert abs(free[i, 1] - (150 + (free[i, 0] - 20) * np.tan(ang))) < 3.0
 
+    def test_tracking_digits_together_is_tracking_each_alone(self):
+        """track_axes follows each digit exactly as track_axis does, whatever the others do."""
+        import cv2
+
+        from xrayjoints.axes import TrackStart, track_axes
+
+        img = np.full((500, 420), 0.5, np.float32)
+        starts = []
+        for k, (col, deg, width) in enumerate([(60, -12, 50.0), (170, 0, 64.0), (300, 15, 58.0)]):
+            ang = np.radians(deg)
+            cv2.line(img, (col, 20), (int(col + 460 * np.tan(ang)), 480), 1.0, 10 + 2 * k)
+            guide = None
+            if k == 1:  # one with a midline guide, one stopping early, one running off
+                guide = np.column_stack([np.arange(20.0, 200.0), np.full(180, col + 8.0)])
+            length = (150.0, 430.0, 900.0)[k]
+            starts.append(
+                TrackStart(np.array([20.0, col]), np.array([1.0, 0.0]), width, length, 260.0, guide)
+            )
+        together = track_axes(img, starts)
+        for s, (pts, tip) in zip(starts, together, strict=True):
+            alone, tip_alone = track_axis(
+                img, s.tip, s.direction, s.width, length=s.length, tracked=s.tracked, guide=s.guide
+            )
+            assert tip == tip_alone
+            np.testing.assert_array_equal(pts, alone)
+        assert track_axes(img, []) == []
+
     def test_base_gaps_across_the_hand(self):
         """Bases one and two finger widths apart; a merged pair's branch gives no base."""
         from xrayjoints.axes import TipCandidate, _base_gaps
@@ -563,6 +590,46 @@ class TestJoints:
         assert at == pytest.approx(base, abs=0.05 * width)
         assert 0 < conf <= 0.5
 
+    @given(st.integers(0, 2**32 - 1), st.floats(20.0, 150.0), st.floats(100.0, 400.0))
+    @settings(max_examples=40, deadline=None)
+    def test_cmc_choice_is_the_plain_scan_of_candidates(self, seed, width, j1):
+        """The vectorised choice is the first strongest candidate of a plain scan, dips first."""
+        import math
+
+        from scipy import ndimage as ndi
+
+        from xrayjoints.joints import _mc_ratio, _parabola_min, profile_noise
+
+        rng = np.random.default_rng(seed)
+        s = np.arange(0.0, 2.0 * j1 * _mc_ratio("ring"), 0.5)
+        v = np.cumsum(rng.normal(0, 0.02, len(s))) + np.round(rng.random(len(s)) * 4) / 20
+        prof = Profile(s, v, np.column_stack([s, np.zeros(len(s))]))
+        got = locate_cmc(prof, "ring", width, j1)
+        # the plain scan, as the function was first written
+        ds, expected = 0.5, _mc_ratio("ring") * j1
+        sm = ndi.gaussian_filter1d(v, max(0.5, 0.01 * width / ds))
+        win = max(1, round(0.1 * width / ds))
+        dips = ndi.grey_closing(sm, size=2 * win + 1) - sm
+        falls = -np.gradient(ndi.gaussian_filter1d(v, max(0.7, 0.03 * width / ds))) * win
+        noise = profile_noise(v) + 1e-6
+        contrast = max(float(np.percentile(sm, 90) - np.percentile(sm, 10)) + 1e-6, 10 * noise)
+        best, best_score, best_is_dip = None, 0.0, False
+        for signal, is_dip in ((dips, True), (falls, False)):
+            for i in range(1, len(s) - 1):
+                if not (0.6 * expected <= s[i] <= 1.4 * expected):
+                    continue
+                if signal[i] >= signal[i - 1] and signal[i] > signal[i + 1]:
+                    if signal[i] > 2.5 * noise:
+                        prior = math.exp(-0.5 * ((s[i] - expected) / (0.15 * expected)) ** 2)
+                        score = float(signal[i] / contrast) * prior
+                        if score > best_score:
+                            best, best_score, best_is_dip = i, score, is_dip
+        if best is None:
+            assert got is None
+        else:
+            at = _parabola_min(sm, s, best) if best_is_dip else float(s[best])
+            assert got is not None and got[0] == pytest.approx(at, abs=1e-9)
+
     def test_no_cmc_on_a_flat_profile(self):
         s = np.arange(0, 600, 1.0)
         prof = Profile(s, np.full(len(s), 0.5), np.column_stack([s, np.zeros(len(s))]))
@@ -605,6 +672,49 @@ class TestJoints:
     def test_bone_centre_none_without_edges(self):
         offs = np.linspace(-10, 10, 41)
         assert bone_centre(np.ones(41), offs, 20.0) is None
+
+    @given(
+        st.lists(st.floats(10.0, 200.0), min_size=1, max_size=6),
+        st.integers(0, 2**32 - 1),
+        st.sampled_from(["noise", "bone", "steps"]),
+    )
+    @settings(max_examples=60, deadline=None)
+    def test_bone_centres_is_the_plain_search_of_every_pair(self, widths, seed, kind):
+        """The vectorised scoring of many profiles picks what a loop over all pairs picks."""
+        from xrayjoints.joints import bone_centres, edge_pairs
+
+        rng = np.random.default_rng(seed)
+        offs = np.stack([np.linspace(-0.4 * w, 0.4 * w, 41) for w in widths])
+        if kind == "noise":
+            profs = rng.random(offs.shape)
+        elif kind == "bone":
+            mid = rng.uniform(-0.3, 0.3, (len(widths), 1)) * np.array(widths)[:, None]
+            half = rng.uniform(0.1, 0.4, (len(widths), 1)) * np.array(widths)[:, None]
+            profs = np.where(np.abs(offs - mid) < half, 1.0, 0.3) + 0.05 * rng.random(offs.shape)
+        else:  # grey levels in a few steps: ties
+            profs = np.round(3 * rng.random(offs.shape)) / 3
+        got = bone_centres(profs, offs, edge_pairs(offs, widths))
+        for p, o, w, x in zip(profs, offs, widths, got, strict=True):
+            g = np.zeros(41)
+            for i in range(2, 39):
+                g[i] = 0.125 * (p[i + 2] - p[i - 2]) + 0.25 * (p[i + 1] - p[i - 1])
+            reach = float(np.abs(o).max()) + 1e-12
+            best, pick = 0.0, None
+            for i in range(41):
+                for j in range(41):
+                    if 0.2 * w <= o[j] - o[i] <= 0.85 * w and g[i] > 0 and g[j] < 0:
+                        score = (g[i] - g[j]) * (1 - 0.5 * abs(0.5 * (o[i] + o[j])) / reach)
+                        if score > best:
+                            best, pick = score, (i, j)
+            if pick is None:
+                assert np.isnan(x)
+                continue
+
+            def vertex(v, k, o=o):
+                den = v[k - 1] - 2 * v[k] + v[k + 1]
+                return o[k] + 0.5 * (v[k - 1] - v[k + 1]) / den * (o[1] - o[0]) if den < 0 else o[k]
+
+            assert x == pytest.approx(0.5 * (vertex(g, pick[0]) + vertex(-g, pick[1])), abs=1e-9)
 
     @given(
         st.sampled_from(["thumb", "index", "little"]),

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import cv2
@@ -31,14 +32,16 @@ from scipy import ndimage as ndi
 
 from .anatomy import FINGERS
 from .hand import HandMask, border_band
-from .joints import BONE_SEARCH, bone_centre, skin_edges, skin_grid
+from .joints import BONE_SEARCH, bone_centres, edge_pairs, skin_edges, skin_grid
 
 __all__ = [
     "DigitAxis",
     "TipCandidate",
+    "TrackStart",
     "find_tips",
     "identify_fingers",
     "skin_width",
+    "track_axes",
     "track_axis",
 ]
 
@@ -852,96 +855,208 @@ def track_axis(
         sample per 0.05 finger widths.
     tip_index : int
         Index of `tip` in `points`.
+
+    See Also
+    --------
+    track_axes : several digits at once, with the same result for each.
     """
-    h, w = pixels.shape
-    step = max(1.0, step_widths * width)
-    along = np.array([-step, 0.0, step])
-    half = BONE_SEARCH * width
-    offsets = np.linspace(-half, half, 41)
-    n_off = len(offsets)
-    # the loop runs in plain floats: it is the hot path of a measurement
-    d0 = np.asarray(direction, float)
-    d0 = d0 / (float(np.hypot(*d0)) + 1e-12)
-    dr, dc = float(d0[0]), float(d0[1])
-    pr, pc = float(tip[0]), float(tip[1])
-    pts = [(pr, pc)]
-    grid_o = np.broadcast_to(offsets, (3, len(offsets)))
-    grid_a = np.broadcast_to(along[:, None], (3, len(offsets)))
-    core = np.abs(offsets) <= 0.35 * width
-    n_steps = int(length / step)
-    n_tracked = int((length if tracked is None else tracked) / step)
-    run = 0  # signed count of steps in a row that saw the bone well to the same side
-    g = np.asarray(guide, float) if guide is not None and len(guide) > 2 else None
-    g_at, lim = 0, GUIDE_REACH * width
-    for i in range(n_steps):
-        qr, qc = pr + step * dr, pc + step * dc
+    return track_axes(
+        pixels,
+        [TrackStart(tip, direction, width, length, tracked, guide)],
+        distal_margin=distal_margin,
+        step_widths=step_widths,
+    )[0]
+
+
+@dataclass
+class TrackStart:
+    """Where and how far :func:`track_axes` follows one digit (see :func:`track_axis`)."""
+
+    tip: np.ndarray
+    direction: np.ndarray
+    width: float
+    length: float
+    tracked: float | None = None
+    guide: np.ndarray | None = None
+
+
+class _Track:
+    """One digit's state in :func:`track_axes` (plain floats: the loop is the hot path)."""
+
+    def __init__(self, start: TrackStart, step_widths: float) -> None:
+        width = float(start.width)
+        self.width = width
+        self.step = max(1.0, step_widths * width)
+        d0 = np.asarray(start.direction, float)
+        d0 = d0 / (float(np.hypot(*d0)) + 1e-12)
+        self.dr, self.dc = float(d0[0]), float(d0[1])
+        self.pr, self.pc = float(start.tip[0]), float(start.tip[1])
+        self.pts = [(self.pr, self.pc)]
+        self.offsets = np.linspace(-BONE_SEARCH * width, BONE_SEARCH * width, 41)
+        self.core = np.abs(self.offsets) <= 0.35 * width
+        length = float(start.length)
+        self.n_steps = int(length / self.step)
+        self.n_tracked = int((length if start.tracked is None else start.tracked) / self.step)
+        self.run = 0  # signed count of steps in a row that saw the bone well to the same side
+        g = start.guide
+        self.guide = np.asarray(g, float) if g is not None and len(g) > 2 else None
+        self.g_at, self.lim = 0, GUIDE_REACH * width
+        self.off = 0.0
+        self.done = False
+
+    def ahead(self, h: int, w: int) -> tuple[float, float] | None:
+        """The next point straight on, or None (and done) past the image or the length."""
+        qr, qc = self.pr + self.step * self.dr, self.pc + self.step * self.dc
         if not (0 <= qr <= h - 1 and 0 <= qc <= w - 1):
-            break
-        if i >= n_tracked:
-            if i == n_tracked and len(pts) > 10:  # straight on, along the last stretch
-                last = np.array(pts[-max(3, int(1.0 * width / step)) :])
-                dr, dc = (float(v) for v in _line_direction(last, np.array([dr, dc])))
-                qr, qc = pr + step * dr, pc + step * dc
-            pr, pc = qr, qc
-            pts.append((pr, pc))
-            continue
-        nr, nc = -dc, dr
-        # how far the track is from the digit's midline, as far as that is known
-        off = 0.0
+            self.done = True
+            return None
+        return qr, qc
+
+    def straight_on(self, i: int, qr: float, qc: float) -> None:
+        """Past the tracked stretch: on along the last stretch's line."""
+        if i == self.n_tracked and len(self.pts) > 10:
+            last = np.array(self.pts[-max(3, int(1.0 * self.width / self.step)) :])
+            self.dr, self.dc = (
+                float(v) for v in _line_direction(last, np.array([self.dr, self.dc]))
+            )
+            qr, qc = self.pr + self.step * self.dr, self.pc + self.step * self.dc
+        self.pr, self.pc = qr, qc
+        self.pts.append((qr, qc))
+
+    def midline_offset(self, qr: float, qc: float) -> None:
+        """How far (qr, qc) is from the digit's midline, as far as that is known."""
+        self.off = 0.0
+        g = self.guide
         if g is not None:
-            win = g[g_at : g_at + 24]
-            g_at += int(np.argmin((win[:, 0] - qr) ** 2 + (win[:, 1] - qc) ** 2))
-            if g_at >= len(g) - 1:
-                g = None
+            nr, nc = -self.dc, self.dr
+            win = g[self.g_at : self.g_at + 24]
+            self.g_at += int(np.argmin((win[:, 0] - qr) ** 2 + (win[:, 1] - qc) ** 2))
+            if self.g_at >= len(g) - 1:
+                self.guide = None
             else:
-                off = (qr - g[g_at, 0]) * nr + (qc - g[g_at, 1]) * nc
-        # three parallel profiles across the axis, summed (what follows is scale-free), in
-        # one interpolation call
-        rr = qr + grid_o * nr + grid_a * dr
-        cc = qc + grid_o * nc + grid_a * dc
-        three = _bilinear(pixels, rr.ravel(), cc.ravel())
-        prof = three[:n_off] + three[n_off : 2 * n_off] + three[2 * n_off :]
-        shift = bone_centre(prof, offsets, width)
-        if shift is None:  # no clear bone edges (the pulp, a joint): centre of brightness
+                self.off = (qr - g[self.g_at, 0]) * nr + (qc - g[self.g_at, 1]) * nc
+
+    def follow(self, qr: float, qc: float, prof: np.ndarray, shift: float) -> None:
+        """One step towards the bone's centre `shift` seen on the profile `prof`."""
+        width, step = self.width, self.step
+        nr, nc = -self.dc, self.dr
+        if math.isnan(shift):  # no clear bone edges (the pulp, a joint): centre of brightness
             base = np.linspace(prof[0], prof[-1], len(prof))
-            wgt = np.where(core, np.clip(prof - base, 0, None), 0) ** 2
+            wgt = np.where(self.core, np.clip(prof - base, 0, None), 0) ** 2
             total = float(wgt.sum())
-            shift = float(np.dot(wgt, offsets)) / total if total > 1e-12 else 0.0
+            shift = float(np.dot(wgt, self.offsets)) / total if total > 1e-12 else 0.0
         # only a small sideways step (slope 0.2): a neighbouring bone must not capture the
         # track; but a bone seen steadily to one side (a curved digit) is followed faster
+        run = self.run
         if abs(shift) > 0.12 * width and (shift > 0) == (run > 0):
             run += 1 if shift > 0 else -1
         else:
             run = (1 if shift > 0 else -1) if abs(shift) > 0.12 * width else 0
+        self.run = run
         cap = (0.5 if abs(run) >= 3 else 0.2) * step
         side = min(max(0.5 * shift, -cap), cap)
         qr, qc = qr + side * nr, qc + side * nc
-        if g is not None and abs(off + side) > lim:  # the bones lie in the digit's middle
-            pull = off + side - math.copysign(lim, off + side)
+        off = self.off
+        if self.guide is not None and abs(off + side) > self.lim:  # the bones lie mid-digit
+            pull = off + side - math.copysign(self.lim, off + side)
             qr, qc = qr - pull * nr, qc - pull * nc
-        mr, mc = qr - pr, qc - pc
+        mr, mc = qr - self.pr, qc - self.pc
         nm = math.hypot(mr, mc)
         if nm > 1e-9:
-            dr, dc = 0.85 * dr + 0.15 * mr / nm, 0.85 * dc + 0.15 * mc / nm
+            dr, dc = 0.85 * self.dr + 0.15 * mr / nm, 0.85 * self.dc + 0.15 * mc / nm
             norm = math.hypot(dr, dc)
-            dr, dc = dr / norm, dc / norm
-        pr, pc = qr, qc
-        pts.append((pr, pc))
-    track = np.array(pts)
-    # distal extension beyond the skeleton's tip, straight
-    d0 = track[min(len(track) - 1, 8)] - track[0]
-    d0 = (
-        d0 / (np.linalg.norm(d0) + 1e-12)
-        if np.linalg.norm(d0) > 0
-        else np.asarray(direction, float)
-    )
-    n_ext = int(distal_margin * width / step)
-    ext = np.array([track[0] - (k * step) * d0 for k in range(n_ext, 0, -1)]).reshape(-1, 2)
-    full = np.vstack([ext, track]) if len(ext) else track
-    # smooth along the arc (keeps the ends fixed in place)
-    sigma = max(1.0, 0.25 * width / step)
-    sm = np.column_stack([ndi.gaussian_filter1d(full[:, k], sigma, mode="nearest") for k in (0, 1)])
-    return sm, len(ext)
+            self.dr, self.dc = dr / norm, dc / norm
+        self.pr, self.pc = qr, qc
+        self.pts.append((qr, qc))
+
+    def finish(self, direction: np.ndarray, distal_margin: float) -> tuple[np.ndarray, int]:
+        """The smoothed polyline, extended distally, and the tip's index in it."""
+        width, step = self.width, self.step
+        track = np.array(self.pts)
+        # distal extension beyond the skeleton's tip, straight
+        d0 = track[min(len(track) - 1, 8)] - track[0]
+        d0 = (
+            d0 / (np.linalg.norm(d0) + 1e-12)
+            if np.linalg.norm(d0) > 0
+            else np.asarray(direction, float)
+        )
+        n_ext = int(distal_margin * width / step)
+        ext = np.array([track[0] - (k * step) * d0 for k in range(n_ext, 0, -1)]).reshape(-1, 2)
+        full = np.vstack([ext, track]) if len(ext) else track
+        # smooth along the arc (keeps the ends fixed in place)
+        sigma = max(1.0, 0.25 * width / step)
+        sm = np.column_stack(
+            [ndi.gaussian_filter1d(full[:, k], sigma, mode="nearest") for k in (0, 1)]
+        )
+        return sm, len(ext)
+
+
+def track_axes(
+    pixels: npt.NDArray[np.floating],
+    starts: Sequence[TrackStart],
+    *,
+    distal_margin: float = 0.9,
+    step_widths: float = 0.06,
+) -> list[tuple[np.ndarray, int]]:
+    """:func:`track_axis` for several digits at once: one image sampling per step for all.
+
+    Each digit is followed exactly as :func:`track_axis` follows it alone (the
+    digits do not interact); sampling and scoring the profiles of every digit
+    at a step together is what makes it faster.
+
+    Parameters
+    ----------
+    pixels : ndarray, shape (M, N)
+        Full-resolution, bone-bright image.
+    starts : sequence of TrackStart
+        Each digit's tip, direction, width, length, tracked stretch and guide.
+    distal_margin, step_widths : float, optional
+        As for :func:`track_axis`, the same for every digit.
+
+    Returns
+    -------
+    list of (points, tip_index)
+        In the order of `starts`.
+    """
+    h, w = pixels.shape
+    tracks = [_Track(s, step_widths) for s in starts]
+    if not tracks:
+        return []
+    n_off = 41
+    # three parallel profiles across the axis per digit, a step apart along it
+    grid_o = np.stack([np.tile(t.offsets, 3) for t in tracks])
+    grid_a = np.stack([np.repeat([-t.step, 0.0, t.step], n_off) for t in tracks])
+    offsets = np.stack([t.offsets for t in tracks])
+    il, ir, weight = edge_pairs(offsets, [t.width for t in tracks])
+    for i in range(max(t.n_steps for t in tracks)):
+        sampled, points = [], []
+        for d, t in enumerate(tracks):
+            if t.done or i >= t.n_steps:
+                continue
+            q = t.ahead(h, w)
+            if q is None:
+                continue
+            if i >= t.n_tracked:
+                t.straight_on(i, *q)
+                continue
+            t.midline_offset(*q)
+            sampled.append(d)
+            points.append(q)
+        if not sampled:
+            continue
+        idx = np.array(sampled)
+        q = np.array(points)
+        nr = np.array([-tracks[d].dc for d in sampled])[:, None]
+        nc = np.array([tracks[d].dr for d in sampled])[:, None]
+        dr, dc = nc, -nr
+        rr = q[:, :1] + grid_o[idx] * nr + grid_a[idx] * dr
+        cc = q[:, 1:] + grid_o[idx] * nc + grid_a[idx] * dc
+        # (the three summed: what follows is scale-free)
+        profs = _bilinear(pixels, rr.ravel(), cc.ravel()).reshape(len(idx), 3, n_off).sum(axis=1)
+        shifts = bone_centres(profs, offsets[idx], (il, ir, weight[idx]))
+        for k, d in enumerate(sampled):
+            tracks[d].follow(points[k][0], points[k][1], profs[k], float(shifts[k]))
+    return [t.finish(s.direction, distal_margin) for t, s in zip(tracks, starts, strict=True)]
 
 
 #: Where the digit's width is measured across its skin: these distances from the skeleton's tip

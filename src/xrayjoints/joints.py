@@ -23,6 +23,7 @@ bone's midline and to the middle of its gap (:func:`gap_centre`).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from itertools import combinations
 
@@ -464,9 +465,8 @@ def bone_centre(prof: np.ndarray, offs: np.ndarray, width: float) -> float | Non
     The bone's two cortical edges are a rise and, 0.2-0.85 widths to its
     right, a fall: the pair with the largest summed slope (pairs nearer the
     axis weigh more, but a bone wholly beside the axis is found too). The
-    middle lies halfway between them.
-    `offs` must be increasing (this runs at every step of the tracker, so it
-    is written for speed).
+    middle lies halfway between them. `offs` must be increasing. (Many
+    profiles at once: :func:`bone_centres`.)
 
     Examples
     --------
@@ -475,24 +475,56 @@ def bone_centre(prof: np.ndarray, offs: np.ndarray, width: float) -> float | Non
     >>> round(bone_centre(prof, offs, 20.0), 2)
     2.0
     """
-    p = np.asarray(prof, dtype=float)
+    o = np.asarray(offs, dtype=float)[None, :]
+    x = float(bone_centres(np.asarray(prof, dtype=float)[None, :], o, edge_pairs(o, [width]))[0])
+    return None if math.isnan(x) else x
+
+
+def bone_centres(
+    profs: np.ndarray, offs: np.ndarray, pairs: tuple[np.ndarray, np.ndarray, np.ndarray]
+) -> np.ndarray:
+    """:func:`bone_centre` of many profiles at once (the tracker's digits, step by step).
+
+    Parameters
+    ----------
+    profs, offs : ndarray, shape (D, K)
+        Profiles across D digits and their offsets (each row increasing).
+    pairs : tuple
+        :func:`edge_pairs` of `offs` and the digits' widths.
+
+    Returns
+    -------
+    ndarray, shape (D,)
+        The bones' middles, NaN where a profile shows no bone.
+    """
+    p = np.asarray(profs, dtype=float)
+    d = len(p)
     # smoothed (1-2-1) and differentiated in one pass; no edge in the two outermost samples
-    g = np.zeros(len(p))
-    g[2:-2] = 0.125 * (p[4:] - p[:-4]) + 0.25 * (p[3:-1] - p[1:-3])
+    g = np.zeros(p.shape)
+    g[:, 2:-2] = 0.125 * (p[:, 4:] - p[:, :-4]) + 0.25 * (p[:, 3:-1] - p[:, 1:-3])
     # the strongest pair of a rise and a fall a bone's width apart, wherever it lies in the
     # window (a bone beside the axis too), nearer the axis preferred
-    il, ir, weight = _edge_pairs(offs, width)
+    il, ir, weight = pairs
     if not len(il):  # (a window narrower than any bone)
-        return None
-    rise, fall = g[il], g[ir]
-    score = (rise - fall) * weight
-    score[(rise <= 0) | (fall >= 0)] = -1.0  # valid scores are > 0
-    k = int(np.argmax(score))
-    if score[k] <= 0:
-        return None
-    return 0.5 * (_peak(g, offs, int(il[k])) + _peak(-g, offs, int(ir[k])))
+        return np.full(d, np.nan)
+    # (a pair whose "rise" falls or whose "fall" rises scores far below zero, and one that is
+    # not a pair for this digit's width (weight 0) zero; valid ones score > 0)
+    rise = np.where(g > 0, g, -_NO_EDGE)
+    fall = np.where(g < 0, g, _NO_EDGE)
+    score = (rise.take(il, axis=1) - fall.take(ir, axis=1)) * weight
+    k = score.argmax(axis=1)
+    found = score.take(np.arange(d) * score.shape[1] + k) > 0
+    # both edges' sub-sample positions at once (parabolas through the slope's extremes):
+    # rows 0..d-1 the rises (maxima of g), rows d..2d-1 the falls (maxima of -g)
+    pos = _peaks(
+        np.concatenate([g, -g]),
+        np.concatenate([offs, offs]),
+        np.concatenate([il.take(k), ir.take(k)]),
+    )
+    return np.where(found, 0.5 * (pos[:d] + pos[d:]), np.nan)
 
 
+_NO_EDGE = 1e300
 _PAIRS: dict[tuple[int, float, float, float], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
 
@@ -511,14 +543,59 @@ def _edge_pairs(offs: np.ndarray, width: float) -> tuple[np.ndarray, np.ndarray,
     return hit
 
 
-def _peak(g: np.ndarray, offs: np.ndarray, i: int) -> float:
-    """Sub-sample position of the maximum of `g` at index `i` (parabola)."""
-    if 0 < i < len(g) - 1:
-        a, b, c = g[i - 1], g[i], g[i + 1]
-        den = a - 2 * b + c
-        if den < 0:
-            return float(offs[i] + 0.5 * (a - c) / den * (offs[1] - offs[0]))
-    return float(offs[i])
+def edge_pairs(
+    offs: np.ndarray, widths: Sequence[float]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The pairs of samples that :func:`bone_centres` scores, for D digits.
+
+    Parameters
+    ----------
+    offs : ndarray, shape (D, K)
+        Each digit's offsets across it (increasing).
+    widths : sequence of float
+        The digits' widths.
+
+    Returns
+    -------
+    il, ir : ndarray of int, shape (P,)
+        Rise and fall indices: every pair that lies 0.2-0.85 widths apart for one of the
+        digits, in the order of the rise, then the fall.
+    weight : ndarray, shape (D, P)
+        Each pair's nearness weight for each digit (0 where it is no pair for that digit).
+    """
+    o = np.asarray(offs, dtype=float)
+    own = [_edge_pairs(row, float(w)) for row, w in zip(o, widths, strict=True)]
+    if len(own) == 1:
+        return own[0][0], own[0][1], own[0][2][None, :]
+    k = o.shape[1]
+    union = np.zeros((k, k), bool)
+    for il, ir, _ in own:
+        union[il, ir] = True
+    il, ir = np.nonzero(union)
+    index = np.full((k, k), -1)
+    index[il, ir] = np.arange(len(il))
+    weight = np.zeros((len(o), len(il)))
+    for d, (a, b, wt) in enumerate(own):
+        weight[d, index[a, b]] = wt
+    return il, ir, weight
+
+
+def _peaks(g: np.ndarray, offs: np.ndarray, i: np.ndarray) -> np.ndarray:
+    """Sub-sample positions of the maxima of the rows of `g` at their indices `i` (parabolas)."""
+    n = g.shape[1]
+    flat = np.arange(len(g)) * n + i
+    v = g.ravel()
+    a, b, c = (
+        v.take(np.maximum(flat - 1, 0)),
+        v.take(flat),
+        v.take(np.minimum(flat + 1, v.size - 1)),
+    )
+    den = a - 2 * b + c
+    use = (i > 0) & (i < n - 1) & (den < 0)
+    o = np.asarray(offs, dtype=float)
+    at = o.ravel().take(flat)
+    moved = at + 0.5 * (a - c) / np.where(use, den, -1.0) * (o[:, 1] - o[:, 0])
+    return np.where(use, moved, at)
 
 
 #: The skin's edge is where a profile across the digit falls to this share of the way from the
@@ -901,17 +978,18 @@ def locate_cmc(
     contrast = float(np.percentile(v, 90) - np.percentile(v, 10)) + 1e-6
     contrast = max(contrast, 10 * noise)
     best, best_score, best_is_dip = None, 0.0, False
+    # candidates: local peaks of either signal near the expected length, above the noise
+    inner = np.arange(1, n - 1)
+    near = (0.6 * expected <= s[inner]) & (s[inner] <= 1.4 * expected)
+    prior = np.exp(-0.5 * ((s[inner] - expected) / (0.15 * expected)) ** 2)
     # falls: the local slope times the dip window, a drop on the dips' scale
-    for signal, weight, is_dip in ((dips, 1.0, True), (falls, 1.0, False)):
-        for i in range(1, n - 1):
-            if not (0.6 * expected <= s[i] <= 1.4 * expected):
-                continue
-            peak = signal[i] >= signal[i - 1] and signal[i] > signal[i + 1]
-            if peak and signal[i] > 2.5 * noise:
-                prior = math.exp(-0.5 * ((s[i] - expected) / (0.15 * expected)) ** 2)
-                score = weight * float(signal[i] / contrast) * prior
-                if score > best_score:
-                    best, best_score, best_is_dip = i, score, is_dip
+    for signal, is_dip in ((dips, True), (falls, False)):
+        mid = signal[1:-1]
+        peak = near & (mid >= signal[:-2]) & (mid > signal[2:]) & (mid > 2.5 * noise)
+        score = np.where(peak, mid / contrast * prior, 0.0)
+        k = int(score.argmax()) if len(score) else 0
+        if len(score) and score[k] > best_score:  # (the first of equals; a dip before a fall)
+            best, best_score, best_is_dip = int(inner[k]), float(score[k]), is_dip
     if best is None:
         return None
     confidence = float(np.clip(0.5 * (1 - math.exp(-best_score / 0.1)), 0.01, 0.5))

@@ -20,11 +20,12 @@ from .anatomy import BONE_LENGTHS_MM, DIGIT_WIDTH_MM, FINGERS, JOINTS
 from .axes import (
     DigitAxis,
     TipCandidate,
+    TrackStart,
     find_tips,
     identify_fingers,
     skin_width,
     split_hands,
-    track_axis,
+    track_axes,
 )
 from .errors import NoHandFoundError
 from .hand import HandMask, digit_mask
@@ -497,6 +498,20 @@ def _measure_once(
     expected = {f: DIGIT_WIDTH_MM[f][0] / DIGIT_WIDTH_MM["index"][0] for f in FINGERS}
     seen = _digit_widths(pixels, fingers, hm.scale)
     unit = {f: seen[f] / expected[f] for f in fingers}
+    widths = {}
+    for finger in (f for f in FINGERS if f in fingers):
+        others = [u for f, u in unit.items() if f != finger] or [unit[finger]]
+        typical = float(np.median(others)) * expected[finger]
+        # (a width across the skin, wider than the mask's, may take in a neighbour's soft
+        # tissue: it may not make the digit much wider than the others say it is)
+        skin = seen[finger] > fingers[finger].width / hm.scale + 1e-6
+        high = SKIN_ABOVE_TYPICAL if skin else 1.3
+        widths[finger] = float(np.clip(seen[finger], 0.8 * typical, high * typical))
+    # every digit's axis, tracked together
+    starts = [_track_start(finger, fingers[finger], hm.scale, w) for finger, w in widths.items()]
+    tracks = dict(zip(widths, track_axes(pixels, starts), strict=True))
+    marks: dict[str, list[Landmark]] = {}
+    cmc_jobs = {}
     for finger in FINGERS:
         if finger not in fingers:
             result.issues.append(Issue("warning", "finger-missing", f"the {finger} was not found"))
@@ -511,17 +526,23 @@ def _measure_once(
                     "joints are measured with doubt",
                 )
             )
-        others = [u for f, u in unit.items() if f != finger] or [unit[finger]]
-        typical = float(np.median(others)) * expected[finger]
-        # (a width across the skin, wider than the mask's, may take in a neighbour's soft
-        # tissue: it may not make the digit much wider than the others say it is)
-        skin = seen[finger] > cand.width / hm.scale + 1e-6
-        high = SKIN_ABOVE_TYPICAL if skin else 1.3
-        width = float(np.clip(seen[finger], 0.8 * typical, high * typical))
-        axis, marks, issues = _measure_digit(pixels, finger, cand, hm.scale, width, conf, params)
+        axis, marks[finger], issues, profile, positions = _measure_digit(
+            pixels, finger, cand, widths[finger], conf, params, tracks[finger]
+        )
         result.axes[finger] = axis
-        result.landmarks += marks
         result.issues += issues
+        job = _cmc_start(profile, positions, marks[finger], finger, widths[finger])
+        if job is not None:
+            cmc_jobs[finger] = job
+    # the metacarpals followed from the MCPs, together, for their bases (CMC)
+    along = track_axes(
+        pixels, [job[0] for job in cmc_jobs.values()], distal_margin=0.0, step_widths=0.12
+    )
+    for (finger, (start, j1)), (pts, _) in zip(cmc_jobs.items(), along, strict=True):
+        cmc = _cmc_on(pixels, pts, marks[finger], finger, start.width, j1)
+        if cmc is not None:
+            marks[finger].append(cmc)
+    result.landmarks = [lm for finger in marks for lm in marks[finger]]
     result.issues += _odd_lengths(result.landmarks)
     return result
 
@@ -611,30 +632,35 @@ def _digit_widths(
     return out
 
 
+def _track_start(finger: str, cand: TipCandidate, scale: float, width: float) -> TrackStart:
+    """Where a digit's axis is tracked from, and how far (full resolution)."""
+    return TrackStart(
+        cand.tip / scale,
+        cand.direction,
+        width,
+        length=(6.5 if finger == "thumb" else 9.0) * width,
+        tracked=(3.5 if finger == "thumb" else 5.3) * width,
+        guide=cand.path[: cand.free] / scale if cand.free > 2 else None,
+    )
+
+
 def _measure_digit(
     pixels: np.ndarray,
     finger: str,
     cand: TipCandidate,
-    scale: float,
     width: float,
     conf: float,
     params: MeasureParams,
-) -> tuple[DigitAxis, list[Landmark], list[Issue]]:
-    """Axis, landmarks and doubts of one digit, at full resolution."""
+    track: tuple[np.ndarray, int],
+) -> tuple[DigitAxis, list[Landmark], list[Issue], Profile, dict[str, float]]:
+    """Landmarks and doubts of one digit on its tracked axis, at full resolution.
+
+    Returns the axis, the landmarks (no CMC), the issues, the profile along the axis and the
+    landmarks' positions on it.
+    """
     issues: list[Issue] = []
     landmarks: list[Landmark] = []
-    reach = (6.5 if finger == "thumb" else 9.0) * width
-    tracked = (3.5 if finger == "thumb" else 5.3) * width
-    guide = cand.path[: cand.free] / scale if cand.free > 2 else None
-    pts, tip_index = track_axis(
-        pixels,
-        cand.tip / scale,
-        cand.direction,
-        width,
-        length=reach,
-        tracked=tracked,
-        guide=guide,
-    )
+    pts, tip_index = track
     step = max(0.5, 0.01 * width)
     profile = sample_profile(pixels, pts, band=params.band * width, step=step)
     if _noise_share(profile.values) > NOISY_PROFILE:
@@ -685,26 +711,28 @@ def _measure_digit(
         else:
             r, col = profile.point_at(at)
         landmarks.append(Landmark(finger, name, float(col), float(r), float(c)))
-    cmc = _find_cmc(pixels, profile, found.positions, landmarks, finger, width)
-    if cmc is not None:
-        landmarks.append(cmc)
     missing = [j for j in JOINTS[finger] if j not in found.positions]
     if missing and not any(code == "joints-not-found" for code, _ in found.warnings):
         issues.append(
             Issue("warning", "landmark-missing", f"the {finger}'s {', '.join(missing)} not found")
         )
-    return DigitAxis(finger, pts, width, tip_index, conf), landmarks, issues
+    return (
+        DigitAxis(finger, pts, width, tip_index, conf),
+        landmarks,
+        issues,
+        profile,
+        found.positions,
+    )
 
 
-def _find_cmc(
-    pixels: np.ndarray,
+def _cmc_start(
     profile: Profile,
     positions: dict[str, float],
     landmarks: list[Landmark],
     finger: str,
     width: float,
-) -> Landmark | None:
-    """Follow the metacarpal from the MCP and find its base (the optional landmark CMC)."""
+) -> tuple[TrackStart, float] | None:
+    """Where the metacarpal is followed from (the MCP) for its base, and the digit's J1."""
     nxt = "IP" if finger == "thumb" else "PIP"
     mcp = next((lm for lm in landmarks if lm.name == "MCP"), None)
     if mcp is None or nxt not in positions or "MCP" not in positions:
@@ -714,10 +742,19 @@ def _find_cmc(
         return None
     start = np.array([mcp.y, mcp.x])
     direction = profile.tangent_at(positions["MCP"])
-    length = 1.6 * _mc_ratio(finger) * j1
-    pts, _ = track_axis(
-        pixels, start, direction, width, length=length, distal_margin=0.0, step_widths=0.12
-    )
+    return TrackStart(start, direction, width, length=1.6 * _mc_ratio(finger) * j1), j1
+
+
+def _cmc_on(
+    pixels: np.ndarray,
+    pts: np.ndarray,
+    landmarks: list[Landmark],
+    finger: str,
+    width: float,
+    j1: float,
+) -> Landmark | None:
+    """The metacarpal's base (the optional landmark CMC) on the track `pts` from the MCP."""
+    mcp = next(lm for lm in landmarks if lm.name == "MCP")
     if len(pts) < 10:
         return None
     along = sample_profile(pixels, pts, band=0.1 * width, step=max(0.5, 0.01 * width))
