@@ -476,6 +476,47 @@ class TestAxes:
         assert _free_length(half, 20.0) == 50
         assert _free_length(np.full(30, 10.0), 20.0) == 20
 
+    @given(st.integers(0, 2**32 - 1))
+    @settings(max_examples=25, deadline=None)
+    def test_branch_types_are_skans(self, seed):
+        """The tip finder's branch kinds are summarize's branch_type column, pruned or not."""
+        import warnings
+
+        import cv2
+        from skan import Skeleton, summarize
+        from skimage.morphology import skeletonize
+
+        from xrayjoints.axes import branch_types
+
+        rng = np.random.default_rng(seed)
+        img = np.zeros((120, 120), np.uint8)
+        for _ in range(rng.integers(1, 6)):  # strokes: tips, junctions, sometimes loops
+            a, b = rng.integers(5, 115, 2), rng.integers(5, 115, 2)
+            cv2.line(
+                img, (int(a[0]), int(a[1])), (int(b[0]), int(b[1])), 1, int(rng.integers(3, 9))
+            )
+        if rng.random() < 0.3:
+            cv2.circle(img, (60, 60), int(rng.integers(10, 40)), 1, 4)
+        skel = skeletonize(img.astype(bool))
+        if skel.sum() < 3:
+            return
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # skan's own pandas and numba deprecations
+            sk = Skeleton(skel)
+            table = summarize(sk, separator="_")
+        np.testing.assert_array_equal(branch_types(sk), table.branch_type.to_numpy())
+
+    def test_skeleton_of_the_masks_box_is_the_whole_images(self):
+        """find_tips skeletonises the mask's bounding box: the same skeleton as the image's."""
+        from skimage.morphology import skeletonize
+
+        hm = digit_mask(make_phantom(7, preset="realistic", spacing_mm=SPACING).pixels)
+        rows, cols = np.flatnonzero(hm.mask.any(axis=1)), np.flatnonzero(hm.mask.any(axis=0))
+        box = (slice(rows[0] - 2, rows[-1] + 3), slice(cols[0] - 2, cols[-1] + 3))
+        whole = skeletonize(hm.mask)
+        np.testing.assert_array_equal(skeletonize(hm.mask[box]), whole[box])
+        assert whole.sum() == whole[box].sum() > 100
+
 
 class TestJoints:
     def _profile(self, dips, *, n=900, width=100.0, pairs=()):

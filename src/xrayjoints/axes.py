@@ -24,6 +24,7 @@ import math
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -33,6 +34,9 @@ from scipy import ndimage as ndi
 from .anatomy import FINGERS
 from .hand import HandMask, border_band
 from .joints import BONE_SEARCH, bone_centres, edge_pairs, skin_edges, skin_grid
+
+if TYPE_CHECKING:
+    from skan import Skeleton
 
 __all__ = [
     "DigitAxis",
@@ -127,25 +131,30 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
     list of TipCandidate
         Sorted by decreasing score.
     """
-    from skan import Skeleton, summarize
+    from skan import Skeleton
     from skimage.morphology import skeletonize
 
     mask = hm.mask
     if mask.sum() < 50:
         return []
     dist = cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, 5)
-    skel = skeletonize(mask)
+    # the skeleton of the mask's bounding box (and a margin of background): the same
+    # skeleton, the same graph, in less time; its coordinates are shifted back below
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    r0, c0 = max(0, int(rows[0]) - 2), max(0, int(cols[0]) - 2)
+    box = (slice(r0, int(rows[-1]) + 3), slice(c0, int(cols[-1]) + 3))
+    skel = skeletonize(mask[box])
     if skel.sum() < 10:
         return []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # skan/numba deprecation chatter
         sk = Skeleton(skel)
-        table = summarize(sk, separator="_")
+        kinds = branch_types(sk)
         # prune short spurs (bumps of the outline) once, then rebuild
-        spur = (table.branch_type == 1) & (table.branch_distance < 2.0 * np.median(dist[skel]) + 2)
+        spur = (kinds == 1) & (sk.path_lengths() < 2.0 * np.median(dist[box][skel]) + 2)
         if spur.any() and (~spur).any():
-            sk = sk.prune_paths(np.flatnonzero(spur.to_numpy()))
-            table = summarize(sk, separator="_")
+            sk = sk.prune_paths(np.flatnonzero(spur))
+            kinds = branch_types(sk)
     degrees = sk.degrees
     work = cv2.GaussianBlur(hm.work, (0, 0), 2.0)
     ctx = _TipContext(
@@ -157,10 +166,10 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
         np.array(ndi.center_of_mass(mask)),
     )
     cands: list[TipCandidate] = []
-    for i, row in enumerate(table.itertuples()):
-        path = sk.path_coordinates(i).astype(float)
+    for i, kind in enumerate(kinds):
+        path = sk.path_coordinates(i).astype(float) + (r0, c0)
         options = _apex_legs(path, dist)
-        if row.branch_type in (0, 1):
+        if kind in (0, 1):
             nodes = sk.path(i)
             if degrees[nodes[0]] == 1:
                 options.append(path)
@@ -191,6 +200,22 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
     cands = _drop_fork_stems(cands, extra) + extra
     cands.sort(key=lambda c: -c.score)
     return cands
+
+
+def branch_types(sk: Skeleton) -> np.ndarray:
+    """The ``branch_type`` column of :func:`skan.summarize`, without the rest of its table.
+
+    0 tip to tip, 1 tip to junction, 2 junction to junction, 3 a cycle (skan's codes; the
+    tests check it against ``summarize``, whose other columns the tip finder does not need).
+    """
+    src = sk.paths.indices[sk.paths.indptr[:-1]]
+    dst = sk.paths.indices[sk.paths.indptr[1:] - 1]
+    deg_src, deg_dst = sk.degrees[src], sk.degrees[dst]
+    kind = np.full(deg_src.shape, 2)
+    kind[(deg_src == 1) | (deg_dst == 1)] = 1
+    kind[(deg_src == 1) & (deg_dst == 1)] = 0
+    kind[src == dst] = 3
+    return kind
 
 
 #: A skeleton branch that turns back by more than this (degrees) within a few digit widths runs
