@@ -468,6 +468,29 @@ class TestAxes:
         merged = finger(50.0, width=40.0)
         assert _base_gaps([finger(0.0), merged, finger(75.0)], across) is None
 
+    def test_a_weak_fingertip_behind_many_stray_ends_completes_the_hand(self):
+        """The fifth finger is chosen though nine carpal and forearm ends score higher."""
+        from xrayjoints.axes import TipCandidate
+
+        def cand(row, col, width, score, up=True):
+            d = np.array([1.0, 0.0]) if up else np.array([-1.0, 0.0])
+            path = np.array([row, col]) + np.arange(60.0)[:, None] * d
+            return TipCandidate(path[0], d, width, 60.0, path, score, False, width, free=50)
+
+        fingers = [
+            cand(300, 0, 30, 5.9),  # thumb: far out and lower
+            cand(60, 90, 25, 6.0),
+            cand(30, 140, 26, 6.1),
+            cand(50, 190, 24, 4.4),  # the ring, found on the outline only: a low score
+            cand(100, 235, 21, 5.8),
+        ]
+        strays = [cand(500 + 7 * k, 40 + 23 * k, 13, 5.0 - 0.05 * k, up=False) for k in range(9)]
+        cands = sorted(fingers + strays, key=lambda c: -c.score)
+        assert [c is fingers[3] for c in cands].index(True) >= 10  # (the ring comes 14th)
+        named, _side, _conf = identify_fingers(cands)
+        names = ("thumb", "index", "middle", "ring", "little")
+        assert all(named.get(f) is c for f, c in zip(names, fingers, strict=True)), named.keys()
+
     def test_free_length_stops_where_the_mask_widens(self):
         from xrayjoints.axes import _free_length
 

@@ -550,7 +550,7 @@ def identify_fingers(
         return {}, None, 0.0
     # a candidate that scores below MIN_DIGIT_SCORE does not end like a digit (a carpal
     # bone, a corner of the forearm): it may not fill a gap in the set
-    good = _best_set([c for c in cands if c.score >= MIN_DIGIT_SCORE][:10])
+    good = _best_set([c for c in cands if c.score >= MIN_DIGIT_SCORE][:SET_CANDIDATES])
     if len(good) < 2:
         return {}, None, 0.0
     ref_w = float(np.median([c.width for c in good]))
@@ -610,6 +610,10 @@ def identify_fingers(
 
 #: Lowest candidate score of a digit (a real one, even cut or faint, scores about 4.5-6.5).
 MIN_DIGIT_SCORE = 3.0
+#: The finger set is chosen among this many of the best-scoring candidates. The ends of the
+#: carpals, the forearm and the metacarpals' gaps score 4.5-5.5 too: a finger whose tip is
+#: found on the outline only (it touches its neighbour) may come 11th or later.
+SET_CANDIDATES = 14
 
 
 def split_hands(cands: list[TipCandidate]) -> list[list[TipCandidate]]:
