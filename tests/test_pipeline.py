@@ -143,6 +143,18 @@ class TestHand:
             joints = err[(err.finger == "middle") & err.landmark.isin(["MCP", "PIP", "DIP"])]
             assert len(joints) == 3 and (joints.error_mm < 1).all()
 
+    @given(
+        st.lists(st.floats(0, 1, width=32), min_size=1, max_size=300),
+        st.sampled_from([np.float32, np.float64]),
+    )
+    @settings(max_examples=80, deadline=None)
+    def test_median_is_numpys(self, values, dtype):
+        """The top-hat statistics' fast median is np.median, ties and even counts included."""
+        from xrayjoints.hand import _median
+
+        v = np.round(np.asarray(values, dtype) * 7) / 7  # (many ties)
+        assert _median(v) == float(np.median(v))
+
 
 class TestAxes:
     @pytest.mark.parametrize("side", ["left", "right"])

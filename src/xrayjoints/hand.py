@@ -189,10 +189,21 @@ FILM_SOLIDITY = 0.93
 FILM_SHARE = 0.5
 
 
+def _median(values: npt.NDArray[np.floating]) -> float:
+    """``np.median`` of finite values, without its copy and NaN checks (the tests compare)."""
+    v = np.asarray(values).ravel()
+    n = v.size
+    part = np.partition(v, n // 2)
+    if n % 2:
+        return float(part[n // 2])
+    # (the other middle value is the largest of the lower half)
+    return float(np.mean(np.array([part[: n // 2].max(), part[n // 2]])))
+
+
 def _median_mad(values: npt.NDArray[np.floating]) -> tuple[float, float]:
     """Median and median absolute deviation (plus a small floor) of the values."""
-    med = float(np.median(values))
-    return med, float(np.median(np.abs(values - med))) + 1e-4
+    med = _median(values)
+    return med, _median(np.abs(values - med)) + 1e-4
 
 
 def digit_mask(
