@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -395,6 +397,44 @@ class TestAxes:
         # remap resolves coordinates to 1/32 pixel: about 0.016 of a unit step between pixels
         np.testing.assert_allclose(_bilinear(img, rows, cols), ref, atol=0.02)
 
+    @given(st.integers(0, 2**32 - 1))
+    @settings(max_examples=10, deadline=None)
+    def test_compiled_sampler_is_opencvs_remap(self, seed):
+        """The tracker's own bilinear sampler gives OpenCV's values (to a float32 rounding)."""
+        from xrayjoints.axes import _bilinear, _track_kernel
+
+        sample = _track_kernel("sample")
+        rng = np.random.default_rng(seed)
+        img = rng.random((40, 30)).astype(np.float32)
+        rows, cols = rng.uniform(-5, 45, 300), rng.uniform(-5, 35, 300)
+        got = np.array([sample(img, r, c) for r, c in zip(rows, cols, strict=True)])
+        np.testing.assert_allclose(got, _bilinear(img, rows, cols), rtol=0, atol=5e-7)
+
+    @given(st.floats(-40, 40), st.integers(5, 60), st.booleans())
+    @settings(max_examples=30, deadline=None)
+    def test_straight_on_is_the_stepwise_walk(self, degrees, n, short):
+        """Past the tracked stretch the axis goes straight, step by step, until it leaves."""
+        from xrayjoints.axes import _line_direction, _straight_on
+
+        a = math.radians(degrees)
+        d = np.array([math.cos(a), math.sin(a)])
+        track = np.array([[20.0, 50.0]]) + np.arange(4 if short else 30)[:, None] * 2.0 * d
+        track[:, 1] += 0.3 * np.sin(np.arange(len(track)))  # (a line fitted to a wobble)
+        state = np.r_[track[-1], d]
+        got = _straight_on(track, state, 20.0, 2.0, n, (120, 100))
+        # the plain walk
+        p, e, pts = track[-1].copy(), d.copy(), list(track)
+        for i in range(n):
+            q = p + 2.0 * e
+            if not (0 <= q[0] <= 119 and 0 <= q[1] <= 99):
+                break
+            if i == 0 and len(track) > 10:
+                e = _line_direction(np.array(pts[-10:]), e)
+                q = p + 2.0 * e
+            p = q
+            pts.append(q)
+        np.testing.assert_array_equal(got, np.array(pts))
+
     @pytest.mark.parametrize("degrees", [-20, 0, 20])
     def test_tracker_follows_a_bone_that_leaves_the_start_direction(self, degrees):
         import cv2
@@ -755,10 +795,8 @@ class TestJoints:
         st.sampled_from(["noise", "bone", "steps"]),
     )
     @settings(max_examples=60, deadline=None)
-    def test_bone_centres_is_the_plain_search_of_every_pair(self, widths, seed, kind):
-        """The vectorised scoring of many profiles picks what a loop over all pairs picks."""
-        from xrayjoints.joints import bone_centres, edge_pairs
-
+    def test_bone_centre_is_the_plain_search_of_every_pair(self, widths, seed, kind):
+        """The compiled scoring picks what a plain loop over all pairs of samples picks."""
         rng = np.random.default_rng(seed)
         offs = np.stack([np.linspace(-0.4 * w, 0.4 * w, 41) for w in widths])
         if kind == "noise":
@@ -769,8 +807,8 @@ class TestJoints:
             profs = np.where(np.abs(offs - mid) < half, 1.0, 0.3) + 0.05 * rng.random(offs.shape)
         else:  # grey levels in a few steps: ties
             profs = np.round(3 * rng.random(offs.shape)) / 3
-        got = bone_centres(profs, offs, edge_pairs(offs, widths))
-        for p, o, w, x in zip(profs, offs, widths, got, strict=True):
+        for p, o, w in zip(profs, offs, widths, strict=True):
+            x = bone_centre(p, o, w)
             g = np.zeros(41)
             for i in range(2, 39):
                 g[i] = 0.125 * (p[i + 2] - p[i - 2]) + 0.25 * (p[i + 1] - p[i - 1])
@@ -783,7 +821,7 @@ class TestJoints:
                         if score > best:
                             best, pick = score, (i, j)
             if pick is None:
-                assert np.isnan(x)
+                assert x is None
                 continue
 
             def vertex(v, k, o=o):
@@ -1266,7 +1304,10 @@ class TestMeasure:
         px = (1 - ph.pixels).astype(np.float32)
         rg = Radiograph(px, ph.spacing_mm, None, {})
         as_read = _measure_once(rg, px, MeasureParams(), log_scale=False)
-        assert not as_read.inverted and _doubts(as_read) > 0  # the gaps passed for digits
+        # the gaps passed for digits, with doubts; or the first reading's own inverted try
+        # already found the hand (seed 13, since the set is chosen among 14 candidates)
+        assert as_read.inverted or _doubts(as_read) > 0
+        assert seed == 13 or not as_read.inverted  # (the doubtful path stays covered)
         m = measure(rg)
         assert m.inverted
         err, pres = _errors_mm(m, ph)

@@ -33,7 +33,7 @@ from scipy import ndimage as ndi
 
 from .anatomy import FINGERS
 from .hand import HandMask, border_band
-from .joints import BONE_SEARCH, bone_centres, edge_pairs, skin_edges, skin_grid
+from .joints import BONE_SEARCH, _edge_pairs, bone_centre_kernel, skin_edges, skin_grid
 
 if TYPE_CHECKING:
     from skan import Skeleton
@@ -909,117 +909,6 @@ class TrackStart:
     guide: np.ndarray | None = None
 
 
-class _Track:
-    """One digit's state in :func:`track_axes` (plain floats: the loop is the hot path)."""
-
-    def __init__(self, start: TrackStart, step_widths: float) -> None:
-        width = float(start.width)
-        self.width = width
-        self.step = max(1.0, step_widths * width)
-        d0 = np.asarray(start.direction, float)
-        d0 = d0 / (float(np.hypot(*d0)) + 1e-12)
-        self.dr, self.dc = float(d0[0]), float(d0[1])
-        self.pr, self.pc = float(start.tip[0]), float(start.tip[1])
-        self.pts = [(self.pr, self.pc)]
-        self.offsets = np.linspace(-BONE_SEARCH * width, BONE_SEARCH * width, 41)
-        self.core = np.abs(self.offsets) <= 0.35 * width
-        length = float(start.length)
-        self.n_steps = int(length / self.step)
-        self.n_tracked = int((length if start.tracked is None else start.tracked) / self.step)
-        self.run = 0  # signed count of steps in a row that saw the bone well to the same side
-        g = start.guide
-        self.guide = np.asarray(g, float) if g is not None and len(g) > 2 else None
-        self.g_at, self.lim = 0, GUIDE_REACH * width
-        self.off = 0.0
-        self.done = False
-
-    def ahead(self, h: int, w: int) -> tuple[float, float] | None:
-        """The next point straight on, or None (and done) past the image or the length."""
-        qr, qc = self.pr + self.step * self.dr, self.pc + self.step * self.dc
-        if not (0 <= qr <= h - 1 and 0 <= qc <= w - 1):
-            self.done = True
-            return None
-        return qr, qc
-
-    def straight_on(self, i: int, qr: float, qc: float) -> None:
-        """Past the tracked stretch: on along the last stretch's line."""
-        if i == self.n_tracked and len(self.pts) > 10:
-            last = np.array(self.pts[-max(3, int(1.0 * self.width / self.step)) :])
-            self.dr, self.dc = (
-                float(v) for v in _line_direction(last, np.array([self.dr, self.dc]))
-            )
-            qr, qc = self.pr + self.step * self.dr, self.pc + self.step * self.dc
-        self.pr, self.pc = qr, qc
-        self.pts.append((qr, qc))
-
-    def midline_offset(self, qr: float, qc: float) -> None:
-        """How far (qr, qc) is from the digit's midline, as far as that is known."""
-        self.off = 0.0
-        g = self.guide
-        if g is not None:
-            nr, nc = -self.dc, self.dr
-            win = g[self.g_at : self.g_at + 24]
-            self.g_at += int(np.argmin((win[:, 0] - qr) ** 2 + (win[:, 1] - qc) ** 2))
-            if self.g_at >= len(g) - 1:
-                self.guide = None
-            else:
-                self.off = (qr - g[self.g_at, 0]) * nr + (qc - g[self.g_at, 1]) * nc
-
-    def follow(self, qr: float, qc: float, prof: np.ndarray, shift: float) -> None:
-        """One step towards the bone's centre `shift` seen on the profile `prof`."""
-        width, step = self.width, self.step
-        nr, nc = -self.dc, self.dr
-        if math.isnan(shift):  # no clear bone edges (the pulp, a joint): centre of brightness
-            base = np.linspace(prof[0], prof[-1], len(prof))
-            wgt = np.where(self.core, np.clip(prof - base, 0, None), 0) ** 2
-            total = float(wgt.sum())
-            shift = float(np.dot(wgt, self.offsets)) / total if total > 1e-12 else 0.0
-        # only a small sideways step (slope 0.2): a neighbouring bone must not capture the
-        # track; but a bone seen steadily to one side (a curved digit) is followed faster
-        run = self.run
-        if abs(shift) > 0.12 * width and (shift > 0) == (run > 0):
-            run += 1 if shift > 0 else -1
-        else:
-            run = (1 if shift > 0 else -1) if abs(shift) > 0.12 * width else 0
-        self.run = run
-        cap = (0.5 if abs(run) >= 3 else 0.2) * step
-        side = min(max(0.5 * shift, -cap), cap)
-        qr, qc = qr + side * nr, qc + side * nc
-        off = self.off
-        if self.guide is not None and abs(off + side) > self.lim:  # the bones lie mid-digit
-            pull = off + side - math.copysign(self.lim, off + side)
-            qr, qc = qr - pull * nr, qc - pull * nc
-        mr, mc = qr - self.pr, qc - self.pc
-        nm = math.hypot(mr, mc)
-        if nm > 1e-9:
-            dr, dc = 0.85 * self.dr + 0.15 * mr / nm, 0.85 * self.dc + 0.15 * mc / nm
-            norm = math.hypot(dr, dc)
-            self.dr, self.dc = dr / norm, dc / norm
-        self.pr, self.pc = qr, qc
-        self.pts.append((qr, qc))
-
-    def finish(self, direction: np.ndarray, distal_margin: float) -> tuple[np.ndarray, int]:
-        """The smoothed polyline, extended distally, and the tip's index in it."""
-        width, step = self.width, self.step
-        track = np.array(self.pts)
-        # distal extension beyond the skeleton's tip, straight
-        d0 = track[min(len(track) - 1, 8)] - track[0]
-        d0 = (
-            d0 / (np.linalg.norm(d0) + 1e-12)
-            if np.linalg.norm(d0) > 0
-            else np.asarray(direction, float)
-        )
-        n_ext = int(distal_margin * width / step)
-        ext = np.array([track[0] - (k * step) * d0 for k in range(n_ext, 0, -1)]).reshape(-1, 2)
-        full = np.vstack([ext, track]) if len(ext) else track
-        # smooth along the arc (keeps the ends fixed in place)
-        sigma = max(1.0, 0.25 * width / step)
-        sm = np.column_stack(
-            [ndi.gaussian_filter1d(full[:, k], sigma, mode="nearest") for k in (0, 1)]
-        )
-        return sm, len(ext)
-
-
 def track_axes(
     pixels: npt.NDArray[np.floating],
     starts: Sequence[TrackStart],
@@ -1027,11 +916,11 @@ def track_axes(
     distal_margin: float = 0.9,
     step_widths: float = 0.06,
 ) -> list[tuple[np.ndarray, int]]:
-    """:func:`track_axis` for several digits at once: one image sampling per step for all.
+    """:func:`track_axis` for several digits (each followed on its own, as by that function).
 
-    Each digit is followed exactly as :func:`track_axis` follows it alone (the
-    digits do not interact); sampling and scoring the profiles of every digit
-    at a step together is what makes it faster.
+    The tracking loop is compiled (numba): it is the hot path of a measurement, a
+    few hundred steps per digit, each sampling three profiles across the axis
+    and scoring every pair of bone edges on them.
 
     Parameters
     ----------
@@ -1047,45 +936,207 @@ def track_axes(
     list of (points, tip_index)
         In the order of `starts`.
     """
-    h, w = pixels.shape
-    tracks = [_Track(s, step_widths) for s in starts]
-    if not tracks:
-        return []
-    n_off = 41
-    # three parallel profiles across the axis per digit, a step apart along it
-    grid_o = np.stack([np.tile(t.offsets, 3) for t in tracks])
-    grid_a = np.stack([np.repeat([-t.step, 0.0, t.step], n_off) for t in tracks])
-    offsets = np.stack([t.offsets for t in tracks])
-    il, ir, weight = edge_pairs(offsets, [t.width for t in tracks])
-    for i in range(max(t.n_steps for t in tracks)):
-        sampled, points = [], []
-        for d, t in enumerate(tracks):
-            if t.done or i >= t.n_steps:
-                continue
-            q = t.ahead(h, w)
-            if q is None:
-                continue
-            if i >= t.n_tracked:
-                t.straight_on(i, *q)
-                continue
-            t.midline_offset(*q)
-            sampled.append(d)
-            points.append(q)
-        if not sampled:
-            continue
-        idx = np.array(sampled)
-        q = np.array(points)
-        nr = np.array([-tracks[d].dc for d in sampled])[:, None]
-        nc = np.array([tracks[d].dr for d in sampled])[:, None]
-        dr, dc = nc, -nr
-        rr = q[:, :1] + grid_o[idx] * nr + grid_a[idx] * dr
-        cc = q[:, 1:] + grid_o[idx] * nc + grid_a[idx] * dc
-        # (the three summed: what follows is scale-free)
-        profs = _bilinear(pixels, rr.ravel(), cc.ravel()).reshape(len(idx), 3, n_off).sum(axis=1)
-        shifts = bone_centres(profs, offsets[idx], (il, ir, weight[idx]))
-        for k, d in enumerate(sampled):
-            tracks[d].follow(points[k][0], points[k][1], profs[k], float(shifts[k]))
-    return [t.finish(s.direction, distal_margin) for t, s in zip(tracks, starts, strict=True)]
+    img = np.ascontiguousarray(pixels, dtype=np.float32)
+    kernel = _track_kernel()
+    out = []
+    for s in starts:
+        width = float(s.width)
+        step = max(1.0, step_widths * width)
+        d0 = np.asarray(s.direction, float)
+        d0 = d0 / (float(np.hypot(*d0)) + 1e-12)
+        length = float(s.length)
+        n_steps = max(0, int(length / step))
+        n_tracked = int((length if s.tracked is None else s.tracked) / step)
+        g = s.guide
+        guide = (
+            np.ascontiguousarray(g, dtype=float)
+            if g is not None and len(g) > 2
+            else np.zeros((0, 2))
+        )
+        offsets = np.linspace(-BONE_SEARCH * width, BONE_SEARCH * width, 41)
+        il, ir, weight = _edge_pairs(offsets, width)
+        pts = np.empty((n_steps + 1, 2))
+        state = np.zeros(5)
+        count = kernel(
+            img,
+            float(s.tip[0]),
+            float(s.tip[1]),
+            float(d0[0]),
+            float(d0[1]),
+            width,
+            step,
+            max(0, min(n_steps, n_tracked)),
+            guide,
+            offsets,
+            il,
+            ir,
+            weight,
+            GUIDE_REACH * width,
+            pts,
+            state,
+        )
+        track = pts[:count]
+        if n_steps > n_tracked and not state[4]:
+            track = _straight_on(track, state, width, step, n_steps - n_tracked, img.shape)
+        out.append(_finish_track(track, s.direction, width, step, distal_margin))
+    return out
+
+
+def _straight_on(
+    track: np.ndarray,
+    state: np.ndarray,
+    width: float,
+    step: float,
+    n: int,
+    shape: tuple[int, ...],
+) -> np.ndarray:
+    """The track continued straight for up to `n` steps, along its last stretch, in the image.
+
+    `state` holds the tracker's last point and direction (row, col, d_row, d_col). The
+    proximal phalanx points at the MCP: past the tracked stretch the axis goes on along the
+    line of its last finger width (in the palm a tracker would be drawn to the neighbouring
+    metacarpals).
+    """
+    h, w = shape[:2]
+    at, d = state[:2], state[2:4].copy()
+    q = at + step * d
+    if not (0 <= q[0] <= h - 1 and 0 <= q[1] <= w - 1):
+        return track
+    if len(track) > 10:
+        d = _line_direction(track[-max(3, int(width / step)) :], d)
+    rows = np.cumsum(np.r_[at[0] + step * d[0], np.full(n - 1, step * d[0])])
+    cols = np.cumsum(np.r_[at[1] + step * d[1], np.full(n - 1, step * d[1])])
+    inside = (rows >= 0) & (rows <= h - 1) & (cols >= 0) & (cols <= w - 1)
+    inside[0] = True  # (the first point is taken as it comes)
+    stop = int(np.argmin(inside)) if not inside.all() else n
+    return np.vstack([track, np.column_stack([rows[:stop], cols[:stop]])])
+
+
+def _finish_track(
+    track: np.ndarray, direction: np.ndarray, width: float, step: float, distal_margin: float
+) -> tuple[np.ndarray, int]:
+    """The tracked points extended straight beyond the tip and smoothed; the tip's index."""
+    # distal extension beyond the skeleton's tip, straight
+    d0 = track[min(len(track) - 1, 8)] - track[0]
+    d0 = (
+        d0 / (np.linalg.norm(d0) + 1e-12)
+        if np.linalg.norm(d0) > 0
+        else np.asarray(direction, float)
+    )
+    n_ext = int(distal_margin * width / step)
+    ext = np.array([track[0] - (k * step) * d0 for k in range(n_ext, 0, -1)]).reshape(-1, 2)
+    full = np.vstack([ext, track]) if len(ext) else track
+    # smooth along the arc (keeps the ends fixed in place)
+    sigma = max(1.0, 0.25 * width / step)
+    sm = np.column_stack([ndi.gaussian_filter1d(full[:, k], sigma, mode="nearest") for k in (0, 1)])
+    return sm, len(ext)
+
+
+_KERNEL: dict = {}
+
+
+def _track_kernel(part: str = "track"):
+    """The compiled tracking loop of one digit, or (`part` "sample") its image sampler.
+
+    Built on first use: numba compiles them (about a second).
+    """
+    if _KERNEL:
+        return _KERNEL[part]
+    import numba
+
+    @numba.njit(cache=False, nogil=True)
+    def sample(img, r, c):
+        # bilinear, the border replicated, in float32 (as OpenCV's remap; the tests compare)
+        h, w = img.shape
+        r32, c32 = np.float32(r), np.float32(c)
+        fr0, fc0 = math.floor(r32), math.floor(c32)
+        fr, fc = r32 - np.float32(fr0), c32 - np.float32(fc0)
+        ir, ic = int(fr0), int(fc0)
+        one = np.float32(1.0)
+        r0, r1 = min(max(ir, 0), h - 1), min(max(ir + 1, 0), h - 1)
+        c0, c1 = min(max(ic, 0), w - 1), min(max(ic + 1, 0), w - 1)
+        top = img[r0, c0] * (one - fc) + img[r0, c1] * fc
+        bottom = img[r1, c0] * (one - fc) + img[r1, c1] * fc
+        return top * (one - fr) + bottom * fr
+
+    centre = bone_centre_kernel()
+
+    @numba.njit(cache=False, nogil=True)
+    def run_track(
+        img, pr, pc, dr, dc, width, step, n_steps, guide, offs, il, ir, wt, lim, out, state
+    ):
+        h, w = img.shape
+        n_off = offs.shape[0]
+        prof = np.zeros(n_off)
+        ng = guide.shape[0]
+        guided = ng > 0
+        g_at = 0
+        run = 0
+        out[0, 0], out[0, 1] = pr, pc
+        count = 1
+        for _ in range(n_steps):
+            qr, qc = pr + step * dr, pc + step * dc
+            if not (0 <= qr <= h - 1 and 0 <= qc <= w - 1):
+                state[4] = 1.0  # (it left the image)
+                break
+            nr, nc = -dc, dr
+            # how far the track is from the digit's midline, as far as that is known
+            off = 0.0
+            if guided:
+                best, kbest = np.inf, 0
+                for k in range(g_at, min(g_at + 24, ng)):
+                    d2 = (guide[k, 0] - qr) ** 2 + (guide[k, 1] - qc) ** 2
+                    if d2 < best:
+                        best, kbest = d2, k
+                g_at = kbest
+                if g_at >= ng - 1:
+                    guided = False
+                else:
+                    off = (qr - guide[g_at, 0]) * nr + (qc - guide[g_at, 1]) * nc
+            # three parallel profiles across the axis, a step apart along it, summed
+            for j in range(n_off):
+                ra, ca = qr + offs[j] * nr, qc + offs[j] * nc
+                v = sample(img, ra - step * dr, ca - step * dc) + sample(img, ra, ca)
+                prof[j] = v + sample(img, ra + step * dr, ca + step * dc)
+            shift = centre(prof, offs, il, ir, wt)  # the bone's middle (joints.bone_centre)
+            if math.isnan(shift):
+                # no clear bone edges (the pulp, a joint): the centre of brightness
+                total, moment = 0.0, 0.0
+                rise = (prof[n_off - 1] - prof[0]) / (n_off - 1)
+                for j in range(n_off):  # (the base line from end to end, as np.linspace)
+                    base = j * rise + prof[0] if j < n_off - 1 else prof[n_off - 1]
+                    if abs(offs[j]) <= 0.35 * width and prof[j] > base:
+                        wgt = (prof[j] - base) ** 2
+                        total += wgt
+                        moment += wgt * offs[j]
+                shift = moment / total if total > 1e-12 else 0.0
+            # only a small sideways step (slope 0.2): a neighbouring bone must not capture
+            # the track; but a bone seen steadily to one side (a curved digit) is followed
+            # faster
+            if abs(shift) > 0.12 * width and (shift > 0) == (run > 0):
+                run += 1 if shift > 0 else -1
+            else:
+                run = (1 if shift > 0 else -1) if abs(shift) > 0.12 * width else 0
+            cap = (0.5 if abs(run) >= 3 else 0.2) * step
+            side = min(max(0.5 * shift, -cap), cap)
+            qr, qc = qr + side * nr, qc + side * nc
+            if guided and abs(off + side) > lim:  # the bones lie in the digit's middle
+                pull = off + side - (lim if off + side > 0 else -lim)
+                qr, qc = qr - pull * nr, qc - pull * nc
+            mr, mc = qr - pr, qc - pc
+            nm = math.sqrt(mr * mr + mc * mc)
+            if nm > 1e-9:
+                dr, dc = 0.85 * dr + 0.15 * mr / nm, 0.85 * dc + 0.15 * mc / nm
+                norm = math.sqrt(dr * dr + dc * dc)
+                dr, dc = dr / norm, dc / norm
+            pr, pc = qr, qc
+            out[count, 0], out[count, 1] = pr, pc
+            count += 1
+        state[0], state[1], state[2], state[3] = pr, pc, dr, dc
+        return count
+
+    _KERNEL.update(track=run_track, sample=sample)
+    return _KERNEL[part]
 
 
 #: Where the digit's width is measured across its skin: these distances from the skeleton's tip

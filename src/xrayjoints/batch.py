@@ -585,6 +585,16 @@ def _warm_up() -> None:
         tiny[3, 1:6] = True
         tiny[1:6, 3] = True
         summarize(Skeleton(tiny), separator="_")
+        # the axis tracker's compiled loop (numba, about a second)
+        from .axes import track_axis
+
+        track_axis(
+            np.zeros((40, 40), np.float32),
+            np.array([5.0, 20.0]),
+            np.array([1.0, 0.0]),
+            10.0,
+            length=20.0,
+        )
 
 
 def _execute(

@@ -23,7 +23,6 @@ bone's midline and to the middle of its gap (:func:`gap_centre`).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from itertools import combinations
 
@@ -465,8 +464,8 @@ def bone_centre(prof: np.ndarray, offs: np.ndarray, width: float) -> float | Non
     The bone's two cortical edges are a rise and, 0.2-0.85 widths to its
     right, a fall: the pair with the largest summed slope (pairs nearer the
     axis weigh more, but a bone wholly beside the axis is found too). The
-    middle lies halfway between them. `offs` must be increasing. (Many
-    profiles at once: :func:`bone_centres`.)
+    middle lies halfway between them. `offs` must be increasing. (Compiled: the
+    axis tracker runs it at each of its steps, see :func:`bone_centre_kernel`.)
 
     Examples
     --------
@@ -475,56 +474,57 @@ def bone_centre(prof: np.ndarray, offs: np.ndarray, width: float) -> float | Non
     >>> round(bone_centre(prof, offs, 20.0), 2)
     2.0
     """
-    o = np.asarray(offs, dtype=float)[None, :]
-    x = float(bone_centres(np.asarray(prof, dtype=float)[None, :], o, edge_pairs(o, [width]))[0])
-    return None if math.isnan(x) else x
+    o = np.ascontiguousarray(offs, dtype=float)
+    il, ir, weight = _edge_pairs(o, width)
+    x = bone_centre_kernel()(np.ascontiguousarray(prof, dtype=float), o, il, ir, weight)
+    return None if math.isnan(x) else float(x)
 
 
-def bone_centres(
-    profs: np.ndarray, offs: np.ndarray, pairs: tuple[np.ndarray, np.ndarray, np.ndarray]
-) -> np.ndarray:
-    """:func:`bone_centre` of many profiles at once (the tracker's digits, step by step).
+_BONE_CENTRE: list = []
 
-    Parameters
-    ----------
-    profs, offs : ndarray, shape (D, K)
-        Profiles across D digits and their offsets (each row increasing).
-    pairs : tuple
-        :func:`edge_pairs` of `offs` and the digits' widths.
 
-    Returns
-    -------
-    ndarray, shape (D,)
-        The bones' middles, NaN where a profile shows no bone.
+def bone_centre_kernel():
+    """:func:`bone_centre` compiled (numba, on first use), on the pairs of :func:`_edge_pairs`.
+
+    Called as ``kernel(prof, offs, il, ir, weight)``; NaN where no bone is seen.
     """
-    p = np.asarray(profs, dtype=float)
-    d = len(p)
-    # smoothed (1-2-1) and differentiated in one pass; no edge in the two outermost samples
-    g = np.zeros(p.shape)
-    g[:, 2:-2] = 0.125 * (p[:, 4:] - p[:, :-4]) + 0.25 * (p[:, 3:-1] - p[:, 1:-3])
-    # the strongest pair of a rise and a fall a bone's width apart, wherever it lies in the
-    # window (a bone beside the axis too), nearer the axis preferred
-    il, ir, weight = pairs
-    if not len(il):  # (a window narrower than any bone)
-        return np.full(d, np.nan)
-    # (a pair whose "rise" falls or whose "fall" rises scores far below zero, and one that is
-    # not a pair for this digit's width (weight 0) zero; valid ones score > 0)
-    rise = np.where(g > 0, g, -_NO_EDGE)
-    fall = np.where(g < 0, g, _NO_EDGE)
-    score = (rise.take(il, axis=1) - fall.take(ir, axis=1)) * weight
-    k = score.argmax(axis=1)
-    found = score.take(np.arange(d) * score.shape[1] + k) > 0
-    # both edges' sub-sample positions at once (parabolas through the slope's extremes):
-    # rows 0..d-1 the rises (maxima of g), rows d..2d-1 the falls (maxima of -g)
-    pos = _peaks(
-        np.concatenate([g, -g]),
-        np.concatenate([offs, offs]),
-        np.concatenate([il.take(k), ir.take(k)]),
-    )
-    return np.where(found, 0.5 * (pos[:d] + pos[d:]), np.nan)
+    if _BONE_CENTRE:
+        return _BONE_CENTRE[0]
+    import numba
+
+    @numba.njit(cache=False, nogil=True)
+    def peak(g, offs, i):  # sub-sample position of the maximum of g at i (parabola)
+        if 0 < i < g.shape[0] - 1:
+            a, b, c = g[i - 1], g[i], g[i + 1]
+            den = a - 2 * b + c
+            if den < 0:
+                return offs[i] + 0.5 * (a - c) / den * (offs[1] - offs[0])
+        return offs[i]
+
+    @numba.njit(cache=False, nogil=True)
+    def kernel(p, offs, il, ir, weight):
+        n = p.shape[0]
+        # smoothed (1-2-1) and differentiated in one pass; no edge in the two outermost samples
+        g = np.zeros(n)
+        for j in range(2, n - 2):
+            g[j] = 0.125 * (p[j + 2] - p[j - 2]) + 0.25 * (p[j + 1] - p[j - 1])
+        # the strongest pair of a rise and a fall a bone's width apart, wherever it lies in
+        # the window (a bone beside the axis too), nearer the axis preferred
+        best, k = 0.0, -1
+        for q in range(il.shape[0]):
+            rise, fall = g[il[q]], g[ir[q]]
+            if rise > 0 and fall < 0:
+                score = (rise - fall) * weight[q]
+                if score > best:
+                    best, k = score, q
+        if k < 0:
+            return np.nan
+        return 0.5 * (peak(g, offs, il[k]) + peak(-g, offs, ir[k]))
+
+    _BONE_CENTRE.append(kernel)
+    return kernel
 
 
-_NO_EDGE = 1e300
 _PAIRS: dict[tuple[int, float, float, float], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
 
@@ -539,63 +539,8 @@ def _edge_pairs(offs: np.ndarray, width: float) -> tuple[np.ndarray, np.ndarray,
         weight = 1 - 0.5 * np.abs(0.5 * (offs[il] + offs[ir])) / reach
         if len(_PAIRS) > 256:
             _PAIRS.clear()
-        hit = _PAIRS[key] = (il, ir, weight)
+        hit = _PAIRS[key] = (il.astype(np.int64), ir.astype(np.int64), weight)
     return hit
-
-
-def edge_pairs(
-    offs: np.ndarray, widths: Sequence[float]
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The pairs of samples that :func:`bone_centres` scores, for D digits.
-
-    Parameters
-    ----------
-    offs : ndarray, shape (D, K)
-        Each digit's offsets across it (increasing).
-    widths : sequence of float
-        The digits' widths.
-
-    Returns
-    -------
-    il, ir : ndarray of int, shape (P,)
-        Rise and fall indices: every pair that lies 0.2-0.85 widths apart for one of the
-        digits, in the order of the rise, then the fall.
-    weight : ndarray, shape (D, P)
-        Each pair's nearness weight for each digit (0 where it is no pair for that digit).
-    """
-    o = np.asarray(offs, dtype=float)
-    own = [_edge_pairs(row, float(w)) for row, w in zip(o, widths, strict=True)]
-    if len(own) == 1:
-        return own[0][0], own[0][1], own[0][2][None, :]
-    k = o.shape[1]
-    union = np.zeros((k, k), bool)
-    for il, ir, _ in own:
-        union[il, ir] = True
-    il, ir = np.nonzero(union)
-    index = np.full((k, k), -1)
-    index[il, ir] = np.arange(len(il))
-    weight = np.zeros((len(o), len(il)))
-    for d, (a, b, wt) in enumerate(own):
-        weight[d, index[a, b]] = wt
-    return il, ir, weight
-
-
-def _peaks(g: np.ndarray, offs: np.ndarray, i: np.ndarray) -> np.ndarray:
-    """Sub-sample positions of the maxima of the rows of `g` at their indices `i` (parabolas)."""
-    n = g.shape[1]
-    flat = np.arange(len(g)) * n + i
-    v = g.ravel()
-    a, b, c = (
-        v.take(np.maximum(flat - 1, 0)),
-        v.take(flat),
-        v.take(np.minimum(flat + 1, v.size - 1)),
-    )
-    den = a - 2 * b + c
-    use = (i > 0) & (i < n - 1) & (den < 0)
-    o = np.asarray(offs, dtype=float)
-    at = o.ravel().take(flat)
-    moved = at + 0.5 * (a - c) / np.where(use, den, -1.0) * (o[:, 1] - o[:, 0])
-    return np.where(use, moved, at)
 
 
 #: The skin's edge is where a profile across the digit falls to this share of the way from the
