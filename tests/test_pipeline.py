@@ -394,21 +394,29 @@ class TestAxes:
         img = rng.random((40, 30)).astype(np.float32)
         rows, cols = rng.uniform(-5, 45, 123), rng.uniform(-5, 35, 123)
         ref = ndi.map_coordinates(img.astype(float), [rows, cols], order=1, mode="nearest")
-        # remap resolves coordinates to 1/32 pixel: about 0.016 of a unit step between pixels
+        # OpenCV 4's remap resolves coordinates to 1/32 pixel (about 0.016 of a unit step
+        # between pixels); OpenCV 5's interpolates float32 coordinates
         np.testing.assert_allclose(_bilinear(img, rows, cols), ref, atol=0.02)
 
     @given(st.integers(0, 2**32 - 1))
     @settings(max_examples=10, deadline=None)
-    def test_compiled_sampler_is_opencvs_remap(self, seed):
-        """The tracker's own bilinear sampler gives OpenCV's values (to a float32 rounding)."""
-        from xrayjoints.axes import _bilinear, _track_kernel
+    def test_compiled_sampler_is_bilinear(self, seed):
+        """The tracker's own sampler is scipy's bilinear interpolation, the border replicated.
+
+        (To float32 coordinates and arithmetic, as OpenCV 5's remap, which the tracker used
+        before it was compiled; OpenCV 4 resolves coordinates to 1/32 pixel.)
+        """
+        from scipy import ndimage as ndi
+
+        from xrayjoints.axes import _track_kernel
 
         sample = _track_kernel("sample")
         rng = np.random.default_rng(seed)
         img = rng.random((40, 30)).astype(np.float32)
         rows, cols = rng.uniform(-5, 45, 300), rng.uniform(-5, 35, 300)
         got = np.array([sample(img, r, c) for r, c in zip(rows, cols, strict=True)])
-        np.testing.assert_allclose(got, _bilinear(img, rows, cols), rtol=0, atol=5e-7)
+        ref = ndi.map_coordinates(img.astype(float), [rows, cols], order=1, mode="nearest")
+        np.testing.assert_allclose(got, ref, rtol=0, atol=2e-5)
 
     @given(st.floats(-40, 40), st.integers(5, 60), st.booleans())
     @settings(max_examples=30, deadline=None)

@@ -820,9 +820,9 @@ def _in_line_behind(
 def _bilinear(img: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
     """Bilinear samples at (rows, cols), the border replicated beyond the image.
 
-    OpenCV's remap (coordinates resolved to 1/32 pixel) for float32 images, a
-    few times faster than scipy's map_coordinates on the tracker's short
-    profiles; scipy otherwise. The tests check the two agree.
+    OpenCV's remap for float32 images (OpenCV 4 resolves the coordinates to 1/32
+    pixel), a few times faster than scipy's map_coordinates on short profiles;
+    scipy otherwise. The tests check the two agree.
     """
     if img.dtype == np.float32 and 0 < np.size(rows) < 30000:  # remap's maps are < 32767 wide
         mx = np.asarray(cols, np.float32).reshape(1, -1)
@@ -1046,7 +1046,8 @@ def _track_kernel(part: str = "track"):
 
     @numba.njit(cache=False, nogil=True)
     def sample(img, r, c):
-        # bilinear, the border replicated, in float32 (as OpenCV's remap; the tests compare)
+        # bilinear, the border replicated, in float32 (as OpenCV 5's remap; the tests compare
+        # it with scipy's)
         h, w = img.shape
         r32, c32 = np.float32(r), np.float32(c)
         fr0, fc0 = math.floor(r32), math.floor(c32)
