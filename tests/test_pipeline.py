@@ -623,6 +623,23 @@ class TestJoints:
         for name, at in zip(["DIP", "PIP", "MCP"], [180, 450, 730], strict=True):
             assert found.positions[name] == pytest.approx(at, abs=1.5)
 
+    def test_the_hands_length_prior_picks_the_mcp_it_gives(self):
+        """With the TUFT-to-MCP distance the other fingers give, that MCP wins over a decoy."""
+        n = 1000
+        s = np.arange(n, dtype=float)
+        v = np.full(n, 0.1)
+        v[60:], v[85:] = 0.35, 0.6
+        v += np.where(s > 85, 0.0003 * (s - 85), 0)
+        # the MCP at 730 a little shallower than a dip 130 px proximal to it
+        for at, depth in ((180, 0.25), (450, 0.25), (730, 0.2), (860, 0.25)):
+            v -= depth * np.exp(-0.5 * ((s - at) / 2.0) ** 2)
+        prof = Profile(s, v, np.column_stack([s, np.zeros(n)]))
+        alone = locate_landmarks(prof, "middle", 100.0, tip_index=70)
+        hinted = locate_landmarks(prof, "middle", 100.0, tip_index=70, mcp_distance=730 - 84.3)
+        assert alone.positions["MCP"] == pytest.approx(860, abs=1.5)
+        assert hinted.positions["MCP"] == pytest.approx(730, abs=1.5)
+        assert hinted.positions["PIP"] == pytest.approx(450, abs=1.5)
+
     def test_growth_plate_pair_takes_the_proximal_dip(self):
         # a physis 20 px (0.2 widths) distal to the PIP
         prof, _w = self._profile([180, 450, 730], pairs=[430])
@@ -1296,6 +1313,17 @@ class TestMeasure:
         from xrayjoints.measure import SOFT_RIM, _beside_the_tips
 
         assert _beside_the_tips(hm, fingers) < SOFT_RIM * hm.threshold
+
+    def test_a_finger_the_hand_finds_too_short_is_measured_again(self):
+        """Unseen hard phantom 13034: the middle's MCP was taken in its proximal phalanx."""
+        ph = make_phantom(13034, preset="hard")
+        m = measure(Radiograph(ph.pixels, ph.spacing_mm, None, {}))
+        err, _ = _errors_mm(m, ph)
+        middle = err[(err.finger == "middle") & err.landmark.isin(["MCP", "PIP", "DIP"])]
+        assert len(middle) == 3 and middle.error_mm.max() < 2.0  # (was 17.6 mm at the MCP)
+        codes = {(i.code, i.message.split("'")[0]) for i in m.issues}
+        assert ("length-from-hand", "the middle") in codes
+        assert not any(i.code == "implausible-length" for i in m.issues)
 
     def test_negative_is_inverted(self, phantom):
         m = measure(Radiograph(1 - phantom.pixels, SPACING, None, {}))

@@ -194,7 +194,12 @@ def _parabola_min(values: np.ndarray, s: np.ndarray, i: int) -> float:
 
 
 def locate_landmarks(
-    profile: Profile, finger: str, width: float, *, tip_index: int = 0
+    profile: Profile,
+    finger: str,
+    width: float,
+    *,
+    tip_index: int = 0,
+    mcp_distance: float | None = None,
 ) -> DigitLandmarks:
     """Find TIP, TUFT and the joints of one digit on its profile.
 
@@ -208,6 +213,9 @@ def locate_landmarks(
         The digit's soft-tissue width, pixels.
     tip_index : int, optional
         Profile sample nearest the skeleton's tip (the skin is distal to it).
+    mcp_distance : float, optional
+        The TUFT-to-MCP distance that the hand's other fingers give for this one (pixels):
+        the joints are then chosen with it as a prior too (:data:`HAND_LENGTH_SD`).
 
     Returns
     -------
@@ -292,7 +300,8 @@ def locate_landmarks(
         )
         return out
     priors = _REL_PRIOR[finger]
-    best = _best_combination(cand, strength, s, s_tip, width, finger)
+    hint = None if mcp_distance is None else (s_tuft, float(mcp_distance))
+    best = _best_combination(cand, strength, s, s_tip, width, finger, hint)
     if best is None:
         out.warnings.append(("joints-not-found", f"no plausible joint spacing on the {finger}"))
         return out
@@ -339,6 +348,7 @@ def _best_combination(
     s_tip: float,
     width: float,
     finger: str,
+    hint: tuple[float, float] | None = None,
 ) -> tuple[int, ...] | None:
     """The candidate dips (distal first) that best make the digit's joints, or None.
 
@@ -346,9 +356,11 @@ def _best_combination(
     proximal, is scored by the evidence of its dips (the log of their
     strength) and the fit of its segment lengths to the priors: the relative
     lengths (all but the last, which the others give) and the digit's length
-    over its width. Segments shorter than 0.12 widths are impossible. (All
-    combinations at once: at 25 candidates and three joints they are 2300, on
-    every digit of every reading.)
+    over its width. Segments shorter than 0.12 widths are impossible. With
+    `hint` (the TUFT's arc length and the TUFT-to-MCP distance that the hand's
+    other fingers give), that distance is a prior as well. (All combinations
+    at once: at 25 candidates and three joints they are 2300, on every digit of
+    every reading.)
     """
     priors = _REL_PRIOR[finger]
     idx = _combinations(len(cand), len(JOINTS[finger]))
@@ -367,7 +379,12 @@ def _best_combination(
     z2 = (((rel - mu) / sd) ** 2).sum(axis=1)
     zj = (np.log(total / width) - math.log(_J_OVER_WIDTH[finger])) / _LOG_J_SD
     evidence = np.log(np.array([strength[i] for i in cand]) + 0.05)[idx].sum(axis=1)
-    score = np.where(ok, 1.5 * evidence - 0.5 * (z2 + zj * zj), -np.inf)
+    prior = z2 + zj * zj
+    if hint is not None:  # the hand's other fingers: the MCP (the last joint) is about this far
+        s_tuft, distance = hint
+        reach = np.maximum(pos[:, -1] - s_tuft, 1e-6)
+        prior = prior + (np.log(reach / distance) / HAND_LENGTH_SD) ** 2
+    score = np.where(ok, 1.5 * evidence - 0.5 * prior, -np.inf)
     return tuple(int(i) for i in at[idx[int(np.argmax(score))]])
 
 
@@ -382,6 +399,10 @@ def _combinations(n: int, k: int) -> np.ndarray:
         hit = _COMBINATIONS[(n, k)] = flat.reshape(-1, k)
     return hit
 
+
+#: SD of the log of a finger's TUFT-to-MCP distance about what the hand's other fingers give
+#: for it (on the 23 real films every finger is within 8 % of it).
+HAND_LENGTH_SD = 0.05
 
 #: A relative length this many prior SDs from the paper's mean is impossible, not doubtful:
 #: the digit's joints are then not reported.

@@ -511,14 +511,16 @@ def _measure_once(
     starts = [_track_start(finger, fingers[finger], hm.scale, w) for finger, w in widths.items()]
     tracks = dict(zip(widths, track_axes(pixels, starts), strict=True))
     marks: dict[str, list[Landmark]] = {}
-    cmc_jobs = {}
+    doubts: dict[str, list[Issue]] = {}
+    along: dict[str, tuple[Profile, dict[str, float]]] = {}
     for finger in FINGERS:
         if finger not in fingers:
             result.issues.append(Issue("warning", "finger-missing", f"the {finger} was not found"))
             continue
         cand = fingers[finger]
+        doubts[finger] = []
         if cand.cut:
-            result.issues.append(
+            doubts[finger].append(
                 Issue(
                     "warning",
                     "finger-cut",
@@ -530,7 +532,37 @@ def _measure_once(
             pixels, finger, cand, widths[finger], conf, params, tracks[finger]
         )
         result.axes[finger] = axis
-        result.issues += issues
+        doubts[finger] += issues
+        along[finger] = (profile, positions)
+    # a finger much longer or shorter than the hand's others say: its joints chosen again,
+    # with the length they give as a prior, and kept (with a warning) when every joint is
+    # found and that length then fits
+    for finger, distance in _odd_fingers(marks).items():
+        cand = fingers[finger]
+        again = _measure_digit(
+            pixels, finger, cand, widths[finger], conf, params, tracks[finger], distance
+        )
+        names = {lm.name for lm in again[1]}
+        if not {*JOINTS[finger], "TUFT"} <= names or finger in _odd_fingers(
+            {**marks, finger: again[1]}
+        ):
+            continue
+        ratio = _length_shares(marks[finger])[finger] / _length_shares(again[1])[finger]
+        result.axes[finger], marks[finger] = again[0], again[1]
+        doubts[finger] = doubts[finger][: int(cand.cut)] + again[2]
+        doubts[finger].append(
+            Issue(
+                "warning",
+                "length-from-hand",
+                f"the {finger}'s joints were chosen again with the length the other fingers "
+                f"give (the first choice made it {ratio:.2f} times as long); check the overlay",
+            )
+        )
+        along[finger] = (again[3], again[4])
+    for finger in doubts:
+        result.issues += doubts[finger]
+    cmc_jobs = {}
+    for finger, (profile, positions) in along.items():
         job = _cmc_start(profile, positions, marks[finger], finger, widths[finger])
         if job is not None:
             cmc_jobs[finger] = job
@@ -553,6 +585,34 @@ def _measure_once(
 ODD_LENGTH = 1.2
 
 
+def _length_shares(landmarks: list[Landmark]) -> dict[str, float]:
+    """Each finger's MCP->TUFT length over its usual share of the index's (thumb left out)."""
+    at = {(lm.finger, lm.name): (lm.x, lm.y) for lm in landmarks}
+    bones = {f: sum(BONE_LENGTHS_MM[f][b][0] for b in ("P1", "P2", "P3")) for f in FINGERS[1:]}
+    return {
+        f: math.dist(at[(f, "MCP")], at[(f, "TUFT")]) / (bones[f] / bones["index"])
+        for f in FINGERS[1:]
+        if (f, "MCP") in at and (f, "TUFT") in at
+    }
+
+
+def _odd_fingers(marks: dict[str, list[Landmark]]) -> dict[str, float]:
+    """The fingers whose length is :data:`ODD_LENGTH` off what the others give, and that length.
+
+    (The MCP->TUFT distance, pixels, that the median of the other fingers' shares gives.)
+    """
+    share = _length_shares([lm for f in marks for lm in marks[f]])
+    if len(share) < 3:
+        return {}
+    bones = {f: sum(BONE_LENGTHS_MM[f][b][0] for b in ("P1", "P2", "P3")) for f in FINGERS[1:]}
+    out = {}
+    for f, v in share.items():
+        typical = float(np.median([u for g, u in share.items() if g != f]))
+        if not 1 / ODD_LENGTH <= v / max(typical, 1e-9) <= ODD_LENGTH:
+            out[f] = typical * bones[f] / bones["index"]
+    return out
+
+
 def _odd_lengths(landmarks: list[Landmark]) -> list[Issue]:
     """An ``implausible-length`` warning for each finger much longer or shorter than the others.
 
@@ -563,13 +623,7 @@ def _odd_lengths(landmarks: list[Landmark]) -> list[Issue]:
     the finger for a look at the overlay; it does not count as a doubt of the
     reading (:func:`_doubts`).
     """
-    at = {(lm.finger, lm.name): (lm.x, lm.y) for lm in landmarks}
-    bones = {f: sum(BONE_LENGTHS_MM[f][b][0] for b in ("P1", "P2", "P3")) for f in FINGERS[1:]}
-    share = {
-        f: math.dist(at[(f, "MCP")], at[(f, "TUFT")]) / (bones[f] / bones["index"])
-        for f in FINGERS[1:]
-        if (f, "MCP") in at and (f, "TUFT") in at
-    }
+    share = _length_shares(landmarks)
     if len(share) < 3:
         return []
     out = []
@@ -652,11 +706,13 @@ def _measure_digit(
     conf: float,
     params: MeasureParams,
     track: tuple[np.ndarray, int],
+    mcp_distance: float | None = None,
 ) -> tuple[DigitAxis, list[Landmark], list[Issue], Profile, dict[str, float]]:
     """Landmarks and doubts of one digit on its tracked axis, at full resolution.
 
     Returns the axis, the landmarks (no CMC), the issues, the profile along the axis and the
-    landmarks' positions on it.
+    landmarks' positions on it. `mcp_distance`: the TUFT-to-MCP distance the hand's other
+    fingers give (see :func:`xrayjoints.joints.locate_landmarks`).
     """
     issues: list[Issue] = []
     landmarks: list[Landmark] = []
@@ -672,7 +728,9 @@ def _measure_digit(
     # the skeleton's tip, as arc length and in profile samples
     arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
     s_tip = float(arc[min(tip_index, len(arc) - 1)])
-    found = locate_landmarks(profile, finger, width, tip_index=round(s_tip / step))
+    found = locate_landmarks(
+        profile, finger, width, tip_index=round(s_tip / step), mcp_distance=mcp_distance
+    )
     issues += [Issue("warning", code, message) for code, message in found.warnings]
     if cand.cut:  # the "skin" found is the image border: no TIP, and a TUFT only clear of it
         found.positions.pop("TIP", None)
