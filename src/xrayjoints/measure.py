@@ -507,7 +507,7 @@ def _measure_once(
         skin = seen[finger] > fingers[finger].width / hm.scale + 1e-6
         high = SKIN_ABOVE_TYPICAL if skin else 1.3
         widths[finger] = float(np.clip(seen[finger], 0.8 * typical, high * typical))
-    # every digit's axis, tracked together
+    # every digit's axis
     starts = [_track_start(finger, fingers[finger], hm.scale, w) for finger, w in widths.items()]
     tracks = dict(zip(widths, track_axes(pixels, starts), strict=True))
     marks: dict[str, list[Landmark]] = {}
@@ -537,17 +537,17 @@ def _measure_once(
     # a finger much longer or shorter than the hand's others say: its joints chosen again,
     # with the length they give as a prior, and kept (with a warning) when every joint is
     # found and that length then fits
-    for finger, distance in _odd_fingers(marks).items():
+    first = [lm for f in marks for lm in marks[f]]
+    for finger, (ratio, distance) in _odd_fingers(first).items():
         cand = fingers[finger]
         again = _measure_digit(
             pixels, finger, cand, widths[finger], conf, params, tracks[finger], distance
         )
-        names = {lm.name for lm in again[1]}
-        if not {*JOINTS[finger], "TUFT"} <= names or finger in _odd_fingers(
-            {**marks, finger: again[1]}
+        trial = [lm for f in marks for lm in (again[1] if f == finger else marks[f])]
+        if not {*JOINTS[finger], "TUFT"} <= {lm.name for lm in again[1]} or (
+            finger in _odd_fingers(trial)
         ):
             continue
-        ratio = _length_shares(marks[finger])[finger] / _length_shares(again[1])[finger]
         result.axes[finger], marks[finger] = again[0], again[1]
         doubts[finger] = doubts[finger][: int(cand.cut)] + again[2]
         doubts[finger].append(
@@ -566,11 +566,11 @@ def _measure_once(
         job = _cmc_start(profile, positions, marks[finger], finger, widths[finger])
         if job is not None:
             cmc_jobs[finger] = job
-    # the metacarpals followed from the MCPs, together, for their bases (CMC)
-    along = track_axes(
+    # the metacarpals followed from the MCPs for their bases (CMC)
+    metacarpals = track_axes(
         pixels, [job[0] for job in cmc_jobs.values()], distal_margin=0.0, step_widths=0.12
     )
-    for (finger, (start, j1)), (pts, _) in zip(cmc_jobs.items(), along, strict=True):
+    for (finger, (start, j1)), (pts, _) in zip(cmc_jobs.items(), metacarpals, strict=True):
         cmc = _cmc_on(pixels, pts, marks[finger], finger, start.width, j1)
         if cmc is not None:
             marks[finger].append(cmc)
@@ -585,61 +585,56 @@ def _measure_once(
 ODD_LENGTH = 1.2
 
 
-def _length_shares(landmarks: list[Landmark]) -> dict[str, float]:
-    """Each finger's MCP->TUFT length over its usual share of the index's (thumb left out)."""
-    at = {(lm.finger, lm.name): (lm.x, lm.y) for lm in landmarks}
-    bones = {f: sum(BONE_LENGTHS_MM[f][b][0] for b in ("P1", "P2", "P3")) for f in FINGERS[1:]}
-    return {
-        f: math.dist(at[(f, "MCP")], at[(f, "TUFT")]) / (bones[f] / bones["index"])
-        for f in FINGERS[1:]
-        if (f, "MCP") in at and (f, "TUFT") in at
-    }
+#: The fingers' phalanges (P1 + P2 + P3), adult mean lengths in mm (thumb left out).
+_FINGER_BONES = {f: sum(BONE_LENGTHS_MM[f][b][0] for b in ("P1", "P2", "P3")) for f in FINGERS[1:]}
 
 
-def _odd_fingers(marks: dict[str, list[Landmark]]) -> dict[str, float]:
-    """The fingers whose length is :data:`ODD_LENGTH` off what the others give, and that length.
-
-    (The MCP->TUFT distance, pixels, that the median of the other fingers' shares gives.)
-    """
-    share = _length_shares([lm for f in marks for lm in marks[f]])
-    if len(share) < 3:
-        return {}
-    bones = {f: sum(BONE_LENGTHS_MM[f][b][0] for b in ("P1", "P2", "P3")) for f in FINGERS[1:]}
-    out = {}
-    for f, v in share.items():
-        typical = float(np.median([u for g, u in share.items() if g != f]))
-        if not 1 / ODD_LENGTH <= v / max(typical, 1e-9) <= ODD_LENGTH:
-            out[f] = typical * bones[f] / bones["index"]
-    return out
-
-
-def _odd_lengths(landmarks: list[Landmark]) -> list[Issue]:
-    """An ``implausible-length`` warning for each finger much longer or shorter than the others.
+def _odd_fingers(landmarks: list[Landmark]) -> dict[str, tuple[float, float]]:
+    """The fingers much longer or shorter than the hand's other fingers say.
 
     The fingers' MCP->TUFT lengths over their usual share of the index's
     (adult bone lengths, :data:`~xrayjoints.anatomy.BONE_LENGTHS_MM`) agree
     within a few percent in a hand; a finger whose joints were taken one
-    apart, or whose axis ran off into the palm, stands out. The warning marks
-    the finger for a look at the overlay; it does not count as a doubt of the
-    reading (:func:`_doubts`).
+    apart, or whose axis ran off into the palm, stands out by more than
+    :data:`ODD_LENGTH` from the median of the others (with three fingers or more).
+
+    Returns
+    -------
+    dict of str to (ratio, distance)
+        Its length over what the others give, and that MCP->TUFT distance (pixels).
     """
-    share = _length_shares(landmarks)
+    at = {(lm.finger, lm.name): (lm.x, lm.y) for lm in landmarks}
+    share = {
+        f: math.dist(at[(f, "MCP")], at[(f, "TUFT")]) / (bones / _FINGER_BONES["index"])
+        for f, bones in _FINGER_BONES.items()
+        if (f, "MCP") in at and (f, "TUFT") in at
+    }
     if len(share) < 3:
-        return []
-    out = []
+        return {}
+    out = {}
     for f, v in share.items():
         typical = float(np.median([u for g, u in share.items() if g != f]))
         ratio = v / max(typical, 1e-9)
         if not 1 / ODD_LENGTH <= ratio <= ODD_LENGTH:
-            out.append(
-                Issue(
-                    "warning",
-                    "implausible-length",
-                    f"the {f} (MCP to TUFT) is {ratio:.2f} times as long as the other fingers "
-                    "give; check the overlay",
-                )
-            )
+            out[f] = (ratio, typical * _FINGER_BONES[f] / _FINGER_BONES["index"])
     return out
+
+
+def _odd_lengths(landmarks: list[Landmark]) -> list[Issue]:
+    """An ``implausible-length`` warning for each of the :func:`_odd_fingers`.
+
+    The warning marks the finger for a look at the overlay; it does not count as a doubt of
+    the reading (:func:`_doubts`).
+    """
+    return [
+        Issue(
+            "warning",
+            "implausible-length",
+            f"the {f} (MCP to TUFT) is {ratio:.2f} times as long as the other fingers "
+            "give; check the overlay",
+        )
+        for f, (ratio, _) in _odd_fingers(landmarks).items()
+    ]
 
 
 #: A profile whose sample-to-sample noise is more than this share of its range is noisy (as
