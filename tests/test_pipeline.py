@@ -225,6 +225,22 @@ class TestAxes:
                 assert np.hypot(*(tip - top)) < 35  # at its own tip, not out on the bridge
                 assert fingers[name].direction[0] > 0.9  # and pointing down its own digit
 
+    def test_two_touching_fingertips_a_width_apart_are_both_found(self):
+        """Hard phantom 13039: the middle's and ring's tips touch, 0.9 widths apart.
+
+        The ring's skeleton end is the pair's only free end; the middle's tip is a bend of the
+        outline closer to that end than a width, yet no bend of the ring's own tip (those lie
+        about half a width from it).
+        """
+        from xrayjoints.measure import MeasureParams, _find_fingers
+
+        ph = make_phantom(13039, preset="hard")
+        hm, fingers, _side, _conf, _ = _find_fingers(ph.pixels, MeasureParams())
+        tips = ph.landmarks[ph.landmarks.landmark == "TIP"].set_index("finger")
+        for name in ("middle", "ring"):
+            across = abs(fingers[name].tip[1] / hm.scale - tips.loc[name, "x"])
+            assert across < 0.5 * fingers[name].width / hm.scale, name
+
     def test_two_hands_side_by_side_are_split(self):
         from xrayjoints.axes import split_hands
 

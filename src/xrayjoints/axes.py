@@ -434,8 +434,9 @@ def _contour_tips(ctx: _TipContext, found: list[TipCandidate]) -> list[TipCandid
         for i in sorted({int(j) % n for j in peaks}):
             edge = pts[i]
             known = [c.tip for c in found] + [c.tip for c in out]
-            # (a known tip's own bend lies about half a width distal to it)
-            if any(np.hypot(*(edge - q)) < 0.9 * ref_w for q in known):
+            # (a known tip's own bend lies about half a width distal to it; two touching
+            # fingertips can be less than a width apart)
+            if any(np.hypot(*(edge - q)) < OWN_BEND * ref_w for q in known):
                 continue
             inward = mid[i] - edge
             inward /= np.hypot(*inward) + 1e-9
@@ -467,6 +468,8 @@ def _contour_tips(ctx: _TipContext, found: list[TipCandidate]) -> list[TipCandid
 
 #: Score an outline tip gives up against a skeleton end (it borrows direction and length).
 CONTOUR_PENALTY = 1.0
+#: A bend of the outline nearer than this many widths to a known tip is that tip's own.
+OWN_BEND = 0.75
 
 
 def _drop_fork_stems(cands: list[TipCandidate], extra: list[TipCandidate]) -> list[TipCandidate]:
