@@ -502,7 +502,8 @@ class TestAxes:
         assert abs(free[i, 1] - (150 + (free[i, 0] - 20) * np.tan(ang))) < 3.0
 
     def test_tracking_digits_together_is_tracking_each_alone(self):
-        """track_axes follows each digit exactly as track_axis does, whatever the others do."""
+        """track_axes carries nothing from one digit to the next (its buffers, the compiled
+        loop's state): each comes out as track_axis gives it alone, in the order given."""
         import cv2
 
         from xrayjoints.axes import TrackStart, track_axes
