@@ -511,16 +511,17 @@ def _measure_once(
     starts = [_track_start(finger, fingers[finger], hm.scale, w) for finger, w in widths.items()]
     tracks = dict(zip(widths, track_axes(pixels, starts), strict=True))
     marks: dict[str, list[Landmark]] = {}
+    # each finger's issues: whether it is missing or cut, then what measuring it found
+    status: dict[str, list[Issue]] = {f: [] for f in FINGERS}
     doubts: dict[str, list[Issue]] = {}
     along: dict[str, tuple[Profile, dict[str, float]]] = {}
     for finger in FINGERS:
         if finger not in fingers:
-            result.issues.append(Issue("warning", "finger-missing", f"the {finger} was not found"))
+            status[finger].append(Issue("warning", "finger-missing", f"the {finger} was not found"))
             continue
         cand = fingers[finger]
-        doubts[finger] = []
         if cand.cut:
-            doubts[finger].append(
+            status[finger].append(
                 Issue(
                     "warning",
                     "finger-cut",
@@ -532,7 +533,7 @@ def _measure_once(
             pixels, finger, cand, widths[finger], conf, params, tracks[finger]
         )
         result.axes[finger] = axis
-        doubts[finger] += issues
+        doubts[finger] = issues
         along[finger] = (profile, positions)
     # a finger much longer or shorter than the hand's others say: its joints chosen again,
     # with the length they give as a prior, and kept (with a warning) when every joint is
@@ -548,8 +549,7 @@ def _measure_once(
             finger in _odd_fingers(trial)
         ):
             continue
-        result.axes[finger], marks[finger] = again[0], again[1]
-        doubts[finger] = doubts[finger][: int(cand.cut)] + again[2]
+        result.axes[finger], marks[finger], doubts[finger] = again[0], again[1], again[2]
         doubts[finger].append(
             Issue(
                 "warning",
@@ -559,8 +559,8 @@ def _measure_once(
             )
         )
         along[finger] = (again[3], again[4])
-    for finger in doubts:
-        result.issues += doubts[finger]
+    for finger in FINGERS:
+        result.issues += status[finger] + doubts.get(finger, [])
     cmc_jobs = {}
     for finger, (profile, positions) in along.items():
         job = _cmc_start(profile, positions, marks[finger], finger, widths[finger])
