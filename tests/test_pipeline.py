@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 import pandas as pd
 import pytest
@@ -101,6 +102,57 @@ class TestHand:
         band = border_band(mask.shape)
         mask[band : band + 6, 50 : 50 + int(0.8 * STRIP_LENGTH * 300)] = True
         assert not border_strips(mask, band).any()
+
+    def test_a_film_edge_across_the_image_is_cut_off_the_digit_beside_it(self):
+        """A film turned 30 degrees: its edge is a straight bright line across the image
+        (DHA 3231), and a thumb's tip lies along it."""
+        from xrayjoints.hand import LINE_LENGTH, border_band, line_strips
+
+        n = 400
+        band = border_band((n, n))
+        line = np.zeros((n, n), np.uint8)
+        cv2.line(line, (60, 20), (300, 380), 1, thickness=5)  # 433 px long, 5 px wide
+        finger = np.zeros((n, n), np.uint8)
+        # a digit beside the line, at a slant, touching it
+        cv2.ellipse(finger, (236, 250), (14, 60), -24, 0, 360, 1, thickness=-1)
+        mask = (line | finger).astype(bool)
+        on_line, in_finger = line.astype(bool) & ~finger.astype(bool), finger.astype(bool)
+        assert np.hypot(240, 360) > LINE_LENGTH * n and (line & finger).any()
+        strips = line_strips(mask, band)
+        rest = mask & ~strips
+        assert not (strips & ~mask).any()
+        assert strips[on_line].mean() > 0.95
+        assert rest[in_finger].mean() > 0.93  # the digit keeps its side along the line
+        _, lab = cv2.connectedComponents(rest.astype(np.uint8))
+        assert (lab == lab[250, 236]).sum() < 1.02 * finger.sum()  # apart from the line
+
+    def test_a_straight_digit_is_no_line(self):
+        """A phantom's finger can be a straight tube: it is wider than a film edge's line,
+        and stays; a line shorter than LINE_LENGTH stays too."""
+        from xrayjoints.hand import LINE_DEPTH, LINE_LENGTH, border_band, line_strips
+
+        n = 400
+        band = border_band((n, n))
+        mask = np.zeros((n, n), np.uint8)
+        w = int(LINE_DEPTH * n) + 6
+        cv2.line(mask, (100, 40), (120, 40 + int(0.45 * n)), 1, thickness=w)
+        cv2.line(mask, (250, 40), (260, 30 + int(0.9 * LINE_LENGTH * n)), 1, thickness=4)
+        assert not line_strips(mask.astype(bool), band).any()
+
+    def test_straight_edges_leave_the_border_band_alone(self):
+        """A forearm cut by the border band ends in a straight edge along the band: no film."""
+        from xrayjoints.hand import border_band, straight_edges
+
+        n = 400
+        band = border_band((n, n))
+        mask = np.zeros((n, n), bool)
+        mask[150 : n - band, band : n - band] = True  # cut by three sides of the band
+        assert straight_edges(mask, band) == [] or all(
+            abs(a[1] - 150) < 2 and abs(b[1] - 150) < 2 for a, b in straight_edges(mask, band)
+        )
+        mask[:] = False
+        mask[100:300, 100:300] = True  # a square inside: four straight edges, 200 px each
+        assert len(straight_edges(mask, band)) == 4
 
     @pytest.mark.parametrize("rule", [True, False])
     def test_a_fingertip_touching_a_tilted_film_edge(self, monkeypatch, phantom, rule):
@@ -1608,3 +1660,35 @@ def test_real_rsna_reaches_the_recorded_level(real_data):
     assert len(err) / n_manual >= 0.98
     assert (pct <= 3).sum() / n_manual >= 0.715
     assert pct.mean() <= 2.8  # (2.5: few gross errors; 3.3 with skin widths as wide as a neighbour)
+
+
+@pytest.mark.parametrize("rule", [True, False])
+def test_real_film_turned_30_degrees_keeps_its_fingers(real_data, monkeypatch, rule):
+    """DHA 3231 turned by 30 degrees: the film's edge is a thin bright line across the image,
+    the thumb's tip beside it. The line was taken for a digit, the thumb was lost and every
+    finger was named after its neighbour (4 of 19 points within 3 %)."""
+    import xrayjoints.hand as H
+    from xrayjoints.io import load_radiograph
+
+    base = real_data / "dha"
+    px = np.asarray(load_radiograph(base / "images" / "3231.png").pixels, np.float32)
+    h, w = px.shape
+    rot = cv2.getRotationMatrix2D((w / 2, h / 2), 30, 1.0)
+    c, s = abs(rot[0, 0]), abs(rot[0, 1])
+    nw, nh = int(h * s + w * c), int(h * c + w * s)
+    rot[:, 2] += (nw / 2 - w / 2, nh / 2 - h / 2)
+    fill = float(np.median(np.r_[px[0], px[-1], px[:, 0], px[:, -1]]))
+    px = cv2.warpAffine(px, rot, (nw, nh), flags=cv2.INTER_LINEAR, borderValue=fill)
+    manual = pd.read_csv(base / "landmarks.csv")
+    manual = manual[(manual.image == "3231.png") & (manual.landmark != "CMC")]
+    xy = manual[["x", "y"]].to_numpy(float) @ rot[:, :2].T + rot[:, 2]
+    manual = manual.assign(x=xy[:, 0], y=xy[:, 1])
+    if not rule:
+        monkeypatch.setattr(H, "LINE_LENGTH", np.inf)
+    m = measure(Radiograph(px, None, None, {}))
+    err, presence = landmark_errors(m.landmarks_table("3231.png"), manual)
+    piv = manual.pivot_table(index="finger", columns="landmark", values=["x", "y"])
+    length = np.hypot(piv["x"]["MCP"] - piv["x"]["TUFT"], piv["y"]["MCP"] - piv["y"]["TUFT"])
+    pct = 100 * err.error_px.to_numpy() / err.finger.map(length).to_numpy()
+    share = (pct <= 3).sum() / presence.in_manual.sum()
+    assert (share >= 0.85) == rule  # (17 of 19)

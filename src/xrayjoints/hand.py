@@ -21,7 +21,16 @@ import numpy as np
 import numpy.typing as npt
 from skimage.filters import threshold_otsu
 
-__all__ = ["HandMask", "border_band", "border_strips", "digit_mask", "film_region", "to_work"]
+__all__ = [
+    "HandMask",
+    "border_band",
+    "border_strips",
+    "digit_mask",
+    "film_region",
+    "line_strips",
+    "straight_edges",
+    "to_work",
+]
 
 #: Long side of the working image, pixels.
 WORK_LONG_SIDE = 512
@@ -166,20 +175,176 @@ def border_strips(mask: npt.NDArray[np.bool_], band: int) -> npt.NDArray[np.bool
         (mask.T, out.T),
         (mask.T[::-1], out.T[::-1]),
     ):
-        zone = view[band : band + depth + 1]
-        # how far each column's mask runs in from the band's edge (depth + 1: further)
-        run = np.where(zone.all(axis=0), depth + 1, np.argmin(zone, axis=0))
-        filled = run > 0
-        thin = filled & (run <= depth)
-        edges = np.flatnonzero(np.diff(np.r_[0, filled.astype(np.int8), 0]))
-        for lo, hi in zip(edges[::2], edges[1::2], strict=True):
-            cols = np.arange(lo, hi)
-            k = cols[thin[lo:hi]]
-            if len(k) < length:
+        reach = _strip_reach(view[band : band + depth + 1], length)
+        rows = np.arange(depth + 1)[:, None]
+        hit[band : band + depth + 1] |= rows < np.ceil(reach)[None, :]
+    return out
+
+
+def _strip_reach(
+    zone: npt.NDArray[np.bool_], length: float, line_depth: float | None = None
+) -> npt.NDArray[np.float64]:
+    """How deep a strip reaches in from an edge, along the edge (0: no strip there).
+
+    Parameters
+    ----------
+    zone : ndarray of bool, shape (depth + 1, k)
+        The mask in from the edge: row 0 on the edge, one column per position along it.
+    length : float
+        The least number of thin columns in a stretch that makes it a strip.
+    line_depth : float, optional
+        The strip is a straight line (a film's edge, a ruler) whose depth is at most
+        this, in the median (a wider straight strip is a digit). Its inner side is
+        then the line fitted to the thin columns' depths, and a column more than
+        2 pixels (and a tenth) off that line is a digit beside the strip, where the
+        strip reaches as deep as the line.
+
+    Returns
+    -------
+    ndarray of float, shape (k,)
+        Rows ``v < ceil(reach)`` of each column belong to a strip.
+    """
+    depth = zone.shape[0] - 1
+    # how far each column's mask runs in from the edge (depth + 1: further)
+    run = np.where(zone.all(axis=0), depth + 1, np.argmin(zone, axis=0))
+    filled = run > 0
+    thin = filled & (run <= depth)
+    reach = np.zeros(zone.shape[1])
+    edges = np.flatnonzero(np.diff(np.r_[0, filled.astype(np.int8), 0]))
+    for lo, hi in zip(edges[::2], edges[1::2], strict=True):
+        cols = np.arange(lo, hi)
+        k = cols[thin[lo:hi]]
+        if len(k) < length:
+            continue
+        if line_depth is not None:
+            # a straight strip has a straight inner side: columns off the line fitted to
+            # the thin ones are a digit beside it (the fit is refined once without them)
+            for _ in range(2):
+                fit = np.polyval(np.polyfit(k, run[k], 1), cols)
+                k = cols[thin[lo:hi] & (np.abs(run[lo:hi] - fit) <= 2.0 + 0.1 * fit)]
+                if len(k) < length:
+                    break
+            if len(k) < length or np.median(run[k]) > line_depth:
                 continue
-            reach = np.where(thin[lo:hi], run[lo:hi], np.interp(cols, k, run[k]) + 1)
-            rows = np.arange(depth + 1)[:, None]
-            hit[band : band + depth + 1, lo:hi] |= rows < np.ceil(reach)[None, :]
+            reach[lo:hi] = np.where(np.isin(cols, k), run[lo:hi], np.maximum(fit, 0) + 1)
+            continue
+        reach[lo:hi] = np.where(thin[lo:hi], run[lo:hi], np.interp(cols, k, run[k]) + 1)
+    return reach
+
+
+#: A straight stretch of the mask's outline this share of the long side long or longer, off the
+#: border band, is the edge of a film (scanned askew, or small on a larger detector) or of a
+#: ruler: no digit's outline runs that straight that far.
+LINE_LENGTH = 0.4
+#: Such an edge's strip is a line at most this share of the long side deep (in the median);
+#: a digit is wider.
+LINE_DEPTH = 0.025
+
+
+def straight_edges(
+    mask: npt.NDArray[np.bool_], band: int
+) -> list[tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]]:
+    """The long straight stretches of a mask's outline, away from the image's border band.
+
+    The outline of each component is simplified (Douglas-Peucker, OpenCV's
+    ``approxPolyDP``, to within a pixel or 0.2 % of the long side); a side of the
+    simplified outline :data:`LINE_LENGTH` of the long side long or longer is a
+    straight edge, unless it runs along the inner edge of the border band (a
+    component that the band cuts).
+
+    Parameters
+    ----------
+    mask : ndarray of bool, shape (m, n)
+    band : int
+        Width of the border band (:func:`border_band`).
+
+    Returns
+    -------
+    list of (ndarray, ndarray)
+        Each edge's two ends, (x, y) in pixels.
+    """
+    h, w = mask.shape
+    n = max(h, w)
+    need = LINE_LENGTH * n
+    eps = max(1.0, 0.002 * n)
+    contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)
+    out = []
+    for c in contours:
+        if len(c) < 2 * need:
+            continue
+        poly = cv2.approxPolyDP(c, eps, closed=True)[:, 0, :].astype(float)
+        for a, b in zip(poly, np.roll(poly, -1, axis=0), strict=True):
+            if np.hypot(*(b - a)) < need:
+                continue
+            on_band = False
+            for i, lines in ((0, (band, w - band - 1)), (1, (band, h - band - 1))):
+                on_band |= any(abs(a[i] - e) <= 1.5 and abs(b[i] - e) <= 1.5 for e in lines)
+            if not on_band:
+                out.append((a, b))
+    return out
+
+
+def line_strips(mask: npt.NDArray[np.bool_], band: int) -> npt.NDArray[np.bool_]:
+    """The parts of a mask that run along a long straight edge of its own: film edges, rulers.
+
+    :func:`border_strips` for the straight edges (:func:`straight_edges`) that
+    do not lie along the image's border: a film scanned askew, or lying small on
+    a larger detector, whose edge or bright margin joins the digits that touch
+    it. Along each edge the mask is followed in from the edge, across it; a
+    stretch :data:`STRIP_LENGTH` of the long side long where it stops within
+    :data:`STRIP_DEPTH` of the long side is a strip, and where a digit crosses
+    or touches it the strip's depth is interpolated, as along the border.
+
+    Parameters
+    ----------
+    mask : ndarray of bool, shape (m, n)
+    band : int
+        Width of the border band (:func:`border_band`).
+
+    Returns
+    -------
+    ndarray of bool, shape (m, n)
+        The strips' pixels.
+    """
+    h, w = mask.shape
+    n = max(h, w)
+    depth = max(2, round(STRIP_DEPTH * n))
+    lead = 2  # the outline lies within a pixel or two of the simplified edge
+    out = np.zeros(mask.shape, bool)
+    for a, b in straight_edges(mask, band):
+        size = float(np.hypot(*(b - a)))
+        t = (b - a) / size
+        u = np.arange(int(size) + 1, dtype=float)
+        for nrm in (np.array([-t[1], t[0]]), np.array([t[1], -t[0]])):
+            v = np.arange(-lead, depth + lead + 1, dtype=float)
+            x = np.rint(a[0] + u[None, :] * t[0] + v[:, None] * nrm[0]).astype(int)
+            y = np.rint(a[1] + u[None, :] * t[1] + v[:, None] * nrm[1]).astype(int)
+            inside = (x >= 0) & (x < w) & (y >= 0) & (y < h)
+            zone = np.zeros(x.shape, bool)
+            zone[inside] = mask[y[inside], x[inside]]
+            # each column starts where the mask begins, near the edge (on this side of it:
+            # from the other side, the mask ends there)
+            near = zone[: 2 * lead + 1]
+            begins = near[1:] & ~near[:-1]
+            start = np.where(begins.any(axis=0), 1 + np.argmax(begins, axis=0), 2 * lead + 1)
+            rows = np.minimum(start[None, :] + np.arange(depth + 1)[:, None], len(v) - 1)
+            shifted = np.take_along_axis(zone, rows, axis=0) & (start < 2 * lead + 1)[None, :]
+            reach = _strip_reach(shifted, STRIP_LENGTH * n, line_depth=LINE_DEPTH * n)
+            if not reach.any():
+                continue
+            # back to the image: every pixel near the edge, in the edge's frame
+            corners = np.array([a, b, a + (depth + lead) * nrm, b + (depth + lead) * nrm])
+            x0, y0 = np.maximum(np.floor(corners.min(axis=0)).astype(int) - 1, 0)
+            x1, y1 = np.minimum(np.ceil(corners.max(axis=0)).astype(int) + 2, (w, h))
+            py, px = np.mgrid[y0:y1, x0:x1]
+            pu = (px - a[0]) * t[0] + (py - a[1]) * t[1]
+            pv = (px - a[0]) * nrm[0] + (py - a[1]) * nrm[1]
+            col = np.rint(pu).astype(int)
+            ok = (col >= 0) & (col < len(u))
+            col = np.clip(col, 0, len(u) - 1)
+            first = start[col] - lead - 0.5
+            hit = ok & (reach[col] > 0) & (pv >= first) & (pv < first + np.ceil(reach[col]))
+            out[y0:y1, x0:x1] |= hit & mask[y0:y1, x0:x1]
     return out
 
 
@@ -289,6 +454,8 @@ def digit_mask(
     mask[-band:] = 0
     mask[:, :band] = 0
     mask[:, -band:] = 0
+    # and the same along a film's own straight edges, when they lie inside the image
+    mask[line_strips(mask.astype(bool), band)] = 0
     # fill holes (the dark joint spaces inside a digit's outline): small background
     # components that do not reach the image border (a bright film frame round the
     # whole image must not turn the background into a "hole")
