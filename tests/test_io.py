@@ -185,6 +185,54 @@ class TestDicom:
         assert info.value.code == "no-pixel-data"
 
 
+class TestDicomFromOtherWriters:
+    """DICOM files written by other software: pydicom's own test files (shipped with it)."""
+
+    @staticmethod
+    def _file(name):
+        from pydicom.data import get_testdata_file
+
+        return get_testdata_file(name)
+
+    def test_tiff_header_in_the_preamble(self):
+        """A "dual personality" file: its 128-byte preamble is a TIFF header (PS3.10 7.5);
+        it was read as a damaged TIFF."""
+        import pydicom
+
+        path = self._file("MR_small.dcm")
+        with open(path, "rb") as fh:
+            assert fh.read(4) == b"II*\x00"
+        rg = load_radiograph(path)
+        assert rg.meta["format"] == "dicom"
+        from pydicom.pixels import apply_modality_lut, apply_voi_lut
+
+        ds = pydicom.dcmread(path)
+        ref = apply_voi_lut(apply_modality_lut(ds.pixel_array, ds), ds).astype(float)
+        # pydicom's picture (its window applied), up to the loader's linear scaling
+        assert np.corrcoef(rg.pixels.ravel(), ref.ravel())[0, 1] > 0.999
+
+    @pytest.mark.parametrize(
+        ("name", "syntax"),
+        [
+            ("MR_small_jpeg_ls_lossless.dcm", "1.2.840.10008.1.2.4.80"),  # JPEG-LS lossless
+            ("MR_small_RLE.dcm", "1.2.840.10008.1.2.5"),
+            ("MR_small_jp2klossless.dcm", "1.2.840.10008.1.2.4.90"),
+            ("MR_small_bigendian.dcm", "1.2.840.10008.1.2.2"),
+            ("MR_small_implicit.dcm", "1.2.840.10008.1.2"),
+        ],
+    )
+    def test_transfer_syntaxes_give_the_same_pixels(self, name, syntax):
+        ref = load_radiograph(self._file("MR_small.dcm"))
+        rg = load_radiograph(self._file(name))
+        assert rg.meta["transfer_syntax"] == syntax
+        np.testing.assert_array_equal(rg.pixels, ref.pixels)
+
+    def test_jpeg_ls_near_lossless(self):
+        rg = load_radiograph(self._file("JPEGLSNearLossless_16.dcm"))
+        assert rg.meta["transfer_syntax"] == "1.2.840.10008.1.2.4.81"
+        assert rg.pixels.shape == (50, 10) and np.isfinite(rg.pixels).all()
+
+
 class TestErrors:
     def test_empty(self, tmp_path):
         (tmp_path / "a.png").write_bytes(b"")

@@ -95,14 +95,15 @@ def sniff_format(head: bytes, suffix: str = "") -> str:
     >>> sniff_format(b"\x89PNG\r\n\x1a\n")
     'png'
     """
+    # (first: a DICOM file's 128-byte preamble may hold a TIFF header, PS3.10 7.5)
+    if len(head) >= 132 and head[128:132] == b"DICM":
+        return "dicom"
     if head.startswith(b"\x89PNG\r\n\x1a\n"):
         return "png"
     if head.startswith(b"\xff\xd8\xff"):
         return "jpeg"
     if head[:4] in (b"II*\x00", b"MM\x00*", b"II+\x00", b"MM\x00+"):
         return "tiff"
-    if len(head) >= 132 and head[128:132] == b"DICM":
-        return "dicom"
     if suffix.lower() in (".dcm", ".dicom", ".dic"):
         return "dicom"  # DICOM without the 128-byte preamble; pydicom decides
     return "unknown"
