@@ -94,6 +94,19 @@ def _corpus(root: Path, hand: Path, ph) -> dict[str, str]:
     expect["palette.png"] = ""
     write_image(root / "negative", 1 - ph.pixels, "png16", SPACING, "left")
     expect["negative.png"] = ""
+    # a DICOM whose preamble is a TIFF header (a "dual personality" file, PS3.10 7.5)
+    write_dicom(root / "dual.dcm", small, bits_stored=16, pixel_spacing=(0.4, 0.4))
+    data = bytearray((root / "dual.dcm").read_bytes())
+    data[:8] = b"II*\x00\x08\x00\x00\x00"
+    put("dual.dcm", bytes(data), "")
+    from pydicom.data import get_testdata_file
+
+    # JPEG 2000 pixel data that every decoder refuses (one of pydicom's test files)
+    put(
+        "damaged j2k.dcm",
+        Path(get_testdata_file("JPEG2000-embedded-sequence-delimiter.dcm")).read_bytes(),
+        "unreadable",
+    )
     (root / "loop").mkdir()
     (root / "loop" / "back").symlink_to("..")  # a symlink loop: the walk must not follow it
     return expect
@@ -129,6 +142,24 @@ def test_hostile_corpus(tmp_path, hand_png, capsys):
     assert "copy of hand.png" in dup[dup.image == "good hand é.png"].message.iloc[0]
     assert "inverted" in set(warn[warn.image == "negative.png"].code)
     assert "odd-input" in set(warn[warn.image == "rgb grey.png"].code)
+
+
+def test_a_damaged_dicom_is_one_line_without_traceback(tmp_path):
+    """pydicom logs each decoder's failure with its traceback; the command line shows only
+    its own line naming the file (run as a user would, so that logging is the CLI's own)."""
+    from pydicom.data import get_testdata_file
+
+    src = tmp_path / "in"
+    src.mkdir()
+    name = "JPEG2000-embedded-sequence-delimiter.dcm"
+    (src / name).write_bytes(Path(get_testdata_file(name)).read_bytes())
+    cmd = [sys.executable, "-m", "xrayjoints", "measure", str(src), "-o", str(tmp_path / "o")]
+    res = subprocess.run([*cmd, "--workers", "1", "--no-overlays", "-q"], capture_output=True)
+    err = res.stderr.decode()
+    assert res.returncode == 1
+    assert "Traceback" not in err
+    lines = [ln for ln in err.splitlines() if name in ln]
+    assert len(lines) == 1 and "damaged JPEG 2000" in lines[0], err
 
 
 def test_find_images_does_not_follow_link_loops(tmp_path):

@@ -227,6 +227,54 @@ class TestDicomFromOtherWriters:
         assert rg.meta["transfer_syntax"] == syntax
         np.testing.assert_array_equal(rg.pixels, ref.pixels)
 
+    @pytest.mark.parametrize("implicit", [True, False])
+    def test_bare_data_set(self, tmp_path, implicit):
+        """A data set without preamble and file meta (ACR-NEMA style), pixels and all."""
+        from pydicom.dataset import Dataset
+
+        arr = gradient(40, 30, dtype=np.uint16)
+        ds = Dataset()
+        ds.Modality = "CR"
+        ds.Rows, ds.Columns = arr.shape
+        ds.BitsAllocated, ds.BitsStored, ds.HighBit, ds.PixelRepresentation = 16, 16, 15, 0
+        ds.SamplesPerPixel, ds.PhotometricInterpretation = 1, "MONOCHROME2"
+        ds.PixelData = arr.tobytes()
+        path = tmp_path / "bare.dcm"
+        ds.save_as(path, implicit_vr=implicit, little_endian=True, enforce_file_format=False)
+        assert path.read_bytes()[:2] == b"\x08\x00"
+        rg = load_radiograph(path)
+        np.testing.assert_allclose(rg.pixels, arr / 65535, atol=1e-6)
+
+    def test_bare_data_set_without_pixels(self):
+        with pytest.raises(ImageReadError) as info:
+            load_radiograph(self._file("ExplVR_BigEndNoMeta.dcm"))
+        assert info.value.code == "no-pixel-data"
+
+    def test_garbage_after_a_group_8_tag(self, tmp_path):
+        path = tmp_path / "a.dcm"
+        path.write_bytes(b"\x08\x00\x05\x00" + np.random.default_rng(2).bytes(3000))
+        with pytest.raises(ImageReadError):
+            load_radiograph(path)
+
+    def test_damaged_compressed_pixels(self):
+        with pytest.raises(ImageReadError, match="damaged JPEG 2000") as info:
+            load_radiograph(self._file("JPEG2000-embedded-sequence-delimiter.dcm"))
+        assert info.value.code == "unreadable" and "\n" not in str(info.value)
+
+    def test_a_missing_decoder_says_what_to_install(self, monkeypatch):
+        import pydicom.dataset
+
+        def missing(self):
+            raise RuntimeError(
+                "Unable to decompress 'JPEG-LS Lossless Image Compression' pixel data because "
+                "all plugins are missing dependencies:\n    gdcm - requires gdcm>=3.0.10"
+            )
+
+        monkeypatch.setattr(pydicom.dataset.Dataset, "pixel_array", property(missing))
+        with pytest.raises(ImageReadError, match="install pylibjpeg") as info:
+            load_radiograph(self._file("MR_small_jpeg_ls_lossless.dcm"))
+        assert info.value.code == "decoder-missing"
+
     def test_jpeg_ls_near_lossless(self):
         rg = load_radiograph(self._file("JPEGLSNearLossless_16.dcm"))
         assert rg.meta["transfer_syntax"] == "1.2.840.10008.1.2.4.81"

@@ -530,6 +530,11 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _not_pydicom(record: logging.LogRecord) -> bool:
+    """Whether a log record comes from anywhere but pydicom."""
+    return record.name != "pydicom" and not record.name.startswith("pydicom.")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the exit code."""
     parser = build_parser()
@@ -542,6 +547,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         format="xrayjoints: %(message)s",
         stream=sys.stderr,
     )
+    if args.verbose < 2:
+        # pydicom logs every failed decoding attempt with its traceback (and sets its own
+        # logger's level when imported); the reader reports the failure itself, in one line.
+        # (A filter on the handler: forked workers inherit it.)
+        for handler in logging.getLogger().handlers:
+            handler.addFilter(_not_pydicom)
     if args.command is None:
         parser.print_help(sys.stderr)
         return EXIT_USAGE

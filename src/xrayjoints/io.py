@@ -352,6 +352,36 @@ def _tiff_spacing(page: Any) -> float | None:
 
 
 # --------------------------------------------------------------------------- DICOM
+#: The groups a bare DICOM data set (no preamble, no file meta: ACR-NEMA style) begins with.
+_BARE_GROUPS = (0x0002, 0x0008)
+
+
+def _bare_dataset(path: Path) -> Any:
+    """A DICOM data set stored without the preamble and file meta, or None.
+
+    Read (with pydicom's ``force``) only when the file begins with the tag of
+    group 0002 or 0008, in either byte order: anything else named ``.dcm``
+    stays unreadable rather than being parsed as garbage.
+    """
+    import pydicom
+
+    with path.open("rb") as fh:
+        head = fh.read(2)
+    if len(head) < 2 or not {
+        int.from_bytes(head, "little"),
+        int.from_bytes(head, "big"),
+    } & set(_BARE_GROUPS):
+        return None
+    try:
+        with warnings.catch_warnings():
+            # (forced parsing of a damaged file warns of every odd value it meets)
+            warnings.simplefilter("ignore")
+            ds = pydicom.dcmread(path, force=True, defer_size="1 KB")
+    except Exception:  # (pydicom's errors on a damaged file are of many kinds)
+        return None
+    return ds if len(ds) else None
+
+
 def _load_dicom(path: Path, max_pixels: int) -> Radiograph:
     import pydicom
     from pydicom.errors import InvalidDicomError
@@ -360,9 +390,11 @@ def _load_dicom(path: Path, max_pixels: int) -> Radiograph:
     try:
         ds = pydicom.dcmread(path, stop_before_pixels=False, defer_size="1 KB")
     except InvalidDicomError:
-        raise ImageReadError(
-            "not a DICOM file (no DICM preamble and no readable data set)", code="unreadable"
-        ) from None
+        ds = _bare_dataset(path)
+        if ds is None:
+            raise ImageReadError(
+                "not a DICOM file (no DICM preamble and no readable data set)", code="unreadable"
+            ) from None
     if "PixelData" not in ds and "FloatPixelData" not in ds and "DoubleFloatPixelData" not in ds:
         raise ImageReadError(
             "a DICOM file without pixel data (a report or structured document?)",
@@ -385,10 +417,31 @@ def _load_dicom(path: Path, max_pixels: int) -> Radiograph:
             )
     file_meta = getattr(ds, "file_meta", None)
     tsuid = file_meta.get("TransferSyntaxUID") if file_meta is not None else None
+    if tsuid is None and ds.original_encoding[0] is not None:
+        # a bare data set (no file meta): its pixels are stored as the data set was encoded
+        from pydicom.uid import ExplicitVRBigEndian, ExplicitVRLittleEndian, ImplicitVRLittleEndian
+
+        implicit, little = ds.original_encoding
+        tsuid = (
+            ImplicitVRLittleEndian
+            if implicit
+            else ExplicitVRLittleEndian
+            if little
+            else ExplicitVRBigEndian
+        )
+        ds.file_meta.TransferSyntaxUID = tsuid
     try:
         arr = ds.pixel_array
     except (NotImplementedError, RuntimeError) as exc:
         text = _short(exc)
+        if "exceptions were raised by all available plugins" in text:
+            # the decoders are there, and each failed on the data: the first one's reason
+            reasons = [r.strip() for r in str(exc).splitlines()[1:] if r.strip()]
+            raise ImageReadError(
+                f"damaged {getattr(tsuid, 'name', tsuid)} pixel data: "
+                f"{_short(RuntimeError(reasons[0] if reasons else text))}",
+                code="unreadable",
+            ) from None
         if "plugin" in text.lower() or "decod" in text.lower() or "handler" in text.lower():
             raise ImageReadError(
                 f"cannot decode transfer syntax {getattr(tsuid, 'name', tsuid)}: {text} "
