@@ -51,6 +51,25 @@ class TestRaster:
         assert rg.spacing_mm == pytest.approx(0.1)
         np.testing.assert_allclose(rg.pixels, arr / 65535, atol=1e-6)
 
+    def test_bigtiff_16_bit(self, tmp_path):
+        arr = gradient(96, 128, dtype=np.uint16)
+        tifffile.imwrite(tmp_path / "a.tif", arr, bigtiff=True)
+        assert (tmp_path / "a.tif").read_bytes()[:4] == b"II+\x00"
+        np.testing.assert_allclose(
+            load_radiograph(tmp_path / "a.tif").pixels, arr / 65535, atol=1e-6
+        )
+
+    def test_multi_page_planar_tiff_refused(self, tmp_path):
+        """Two planar (channels-first) pages: Pillow cannot open it, tifffile counts them."""
+        arr = np.stack([gradient(40, 30, dtype=np.uint16)] * 3)
+        path = tmp_path / "a.tif"
+        with tifffile.TiffWriter(path) as tw:
+            for _ in range(2):
+                tw.write(arr, photometric="rgb", planarconfig="separate")
+        with pytest.raises(ImageReadError, match="multi-page TIFF \\(2 pages\\)") as info:
+            load_radiograph(path)
+        assert info.value.code == "multi-frame"
+
     def test_tiff_miniswhite_is_inverted(self, tmp_path):
         arr = gradient()
         tifffile.imwrite(tmp_path / "a.tif", arr, photometric="miniswhite")

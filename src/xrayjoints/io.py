@@ -258,19 +258,31 @@ def _greyscale(arr: np.ndarray) -> np.ndarray:
 
 
 def _header_size(path: Path, fmt: str) -> tuple[int, int, str]:
-    """(rows, cols, mode) from the header alone, without decoding pixels."""
+    """(rows, cols, mode) from the header alone, without decoding pixels.
+
+    TIFF headers are read by tifffile (BigTIFF and planar layouts included, which
+    Pillow does not open); PNG and JPEG headers by Pillow.
+    """
+    if fmt == "tiff":
+        import tifffile
+
+        with tifffile.TiffFile(path) as tf:
+            n_pages = len(tf.pages)
+            page = tf.pages[0]
+            h, w = int(page.imagelength), int(page.imagewidth)
+            mode = getattr(page.photometric, "name", str(page.photometric))
+        if n_pages > 1:
+            raise ImageReadError(
+                f"a multi-page TIFF ({n_pages} pages); save each radiograph as its own file",
+                code="multi-frame",
+            )
+        return h, w, mode
     from PIL import Image
 
     Image.MAX_IMAGE_PIXELS = None  # we check the size ourselves
     with Image.open(path) as im:
         w, h = im.size
         mode = im.mode
-        n_frames = getattr(im, "n_frames", 1)
-    if n_frames > 1 and fmt == "tiff":
-        raise ImageReadError(
-            f"a multi-page TIFF ({n_frames} pages); save each radiograph as its own file",
-            code="multi-frame",
-        )
     return h, w, mode
 
 
