@@ -1136,6 +1136,45 @@ class TestMeasure:
         assert _doubts(m) == 0.0 and isinstance(short[0], Issue)
 
     @given(
+        st.floats(0.05, 20.0),
+        st.floats(1.5, 2.5),
+        st.sampled_from([("middle", "little"), ("index", "ring"), ("index", "middle")]),
+        st.sampled_from([None, "short", "long"]),
+    )
+    @settings(max_examples=40, deadline=None)
+    def test_two_against_two_the_thumb_decides(self, scale, factor, long_pair, thumb):
+        """RSNA 1555 turned 60 degrees: the DIP was missed in the middle and the little, whose
+        joints then ran one further (about 2 times as long). The median of the other three
+        is either pair's: the index and ring were 're-chosen' long too."""
+        from xrayjoints.anatomy import BONE_LENGTHS_MM
+        from xrayjoints.measure import Landmark, _odd_fingers
+
+        def bones(f, names):
+            return scale * sum(BONE_LENGTHS_MM[f][b][0] for b in names)
+
+        lms = []
+        for k, f in enumerate(["index", "middle", "ring", "little"]):
+            length = bones(f, ("P1", "P2", "P3")) * (factor if f in long_pair else 1.0)
+            lms += [
+                Landmark(f, "MCP", 10.0 * k, 0.0, 1.0),
+                Landmark(f, "TUFT", 10.0 * k, length, 1.0),
+            ]
+        if thumb:
+            length = bones("thumb", ("P1", "P3")) * (factor if thumb == "long" else 1.0)
+            lms += [Landmark("thumb", "MCP", -20.0, 0.0, 1.0)]
+            lms += [Landmark("thumb", "TUFT", -20.0, length, 1.0)]
+        odd = _odd_fingers(lms)
+        short_pair = {"index", "middle", "ring", "little"} - set(long_pair)
+        if thumb is None:
+            assert set(odd) == {"index", "middle", "ring", "little"}  # undecided: all four
+        else:
+            wrong = set(long_pair) if thumb == "short" else short_pair
+            assert set(odd) == wrong
+            for f in wrong:  # the length they should have, from the other pair
+                ratio, _distance = odd[f]
+                assert ratio == pytest.approx(factor ** (1 if f in long_pair else -1), rel=1e-6)
+
+    @given(
         st.lists(st.floats(-1, 1), min_size=5, max_size=60),
         st.floats(0.01, 100),
         st.floats(-10, 10),
@@ -1662,33 +1701,56 @@ def test_real_rsna_reaches_the_recorded_level(real_data):
     assert pct.mean() <= 2.8  # (2.5: few gross errors; 3.3 with skin widths as wide as a neighbour)
 
 
-@pytest.mark.parametrize("rule", [True, False])
-def test_real_film_turned_30_degrees_keeps_its_fingers(real_data, monkeypatch, rule):
-    """DHA 3231 turned by 30 degrees: the film's edge is a thin bright line across the image,
-    the thumb's tip beside it. The line was taken for a digit, the thumb was lost and every
-    finger was named after its neighbour (4 of 19 points within 3 %)."""
-    import xrayjoints.hand as H
+def _turned(real_data, name, key, angle):
+    """A real film turned by `angle` degrees on a canvas of its border's level, and its
+    manual points (CMC left out) turned with it, as scripts/bench_robustness.py does."""
     from xrayjoints.io import load_radiograph
 
-    base = real_data / "dha"
-    px = np.asarray(load_radiograph(base / "images" / "3231.png").pixels, np.float32)
+    base = real_data / name
+    px = np.asarray(load_radiograph(base / "images" / key).pixels, np.float32)
     h, w = px.shape
-    rot = cv2.getRotationMatrix2D((w / 2, h / 2), 30, 1.0)
+    rot = cv2.getRotationMatrix2D((w / 2, h / 2), angle, 1.0)
     c, s = abs(rot[0, 0]), abs(rot[0, 1])
     nw, nh = int(h * s + w * c), int(h * c + w * s)
     rot[:, 2] += (nw / 2 - w / 2, nh / 2 - h / 2)
     fill = float(np.median(np.r_[px[0], px[-1], px[:, 0], px[:, -1]]))
     px = cv2.warpAffine(px, rot, (nw, nh), flags=cv2.INTER_LINEAR, borderValue=fill)
     manual = pd.read_csv(base / "landmarks.csv")
-    manual = manual[(manual.image == "3231.png") & (manual.landmark != "CMC")]
+    manual = manual[(manual.image == key) & (manual.landmark != "CMC")]
     xy = manual[["x", "y"]].to_numpy(float) @ rot[:, :2].T + rot[:, 2]
-    manual = manual.assign(x=xy[:, 0], y=xy[:, 1])
-    if not rule:
-        monkeypatch.setattr(H, "LINE_LENGTH", np.inf)
-    m = measure(Radiograph(px, None, None, {}))
-    err, presence = landmark_errors(m.landmarks_table("3231.png"), manual)
+    return px, manual.assign(x=xy[:, 0], y=xy[:, 1])
+
+
+def _share_within_3pct(m, manual, key):
+    err, presence = landmark_errors(m.landmarks_table(key), manual)
     piv = manual.pivot_table(index="finger", columns="landmark", values=["x", "y"])
     length = np.hypot(piv["x"]["MCP"] - piv["x"]["TUFT"], piv["y"]["MCP"] - piv["y"]["TUFT"])
     pct = 100 * err.error_px.to_numpy() / err.finger.map(length).to_numpy()
-    share = (pct <= 3).sum() / presence.in_manual.sum()
-    assert (share >= 0.85) == rule  # (17 of 19)
+    return (pct <= 3).sum() / presence.in_manual.sum()
+
+
+@pytest.mark.parametrize("rule", [True, False])
+def test_real_film_turned_30_degrees_keeps_its_fingers(real_data, monkeypatch, rule):
+    """DHA 3231 turned by 30 degrees: the film's edge is a thin bright line across the image,
+    the thumb's tip beside it. The line was taken for a digit, the thumb was lost and every
+    finger was named after its neighbour (4 of 19 points within 3 %)."""
+    import xrayjoints.hand as H
+
+    px, manual = _turned(real_data, "dha", "3231.png", 30)
+    if not rule:
+        monkeypatch.setattr(H, "LINE_LENGTH", np.inf)
+    m = measure(Radiograph(px, None, None, {}))
+    assert (_share_within_3pct(m, manual, "3231.png") >= 0.85) == rule  # (17 of 19)
+
+
+@pytest.mark.parametrize("rule", [True, False])
+def test_real_film_turned_60_degrees_two_against_two(real_data, monkeypatch, rule):
+    """RSNA 1555 turned by 60 degrees: the middle's and little's DIPs were missed, and the
+    index's and ring's joints chosen again to their wrong length (3 of 19 within 3 %)."""
+    import xrayjoints.measure as M
+
+    px, manual = _turned(real_data, "rsna", "1555.png", 60)
+    if not rule:
+        monkeypatch.setattr(M, "_THUMB_BONES", np.inf)  # (no thumb to decide)
+    m = measure(Radiograph(px, None, None, {}))
+    assert (_share_within_3pct(m, manual, "1555.png") >= 0.6) == rule  # (12 of 19)

@@ -589,6 +589,10 @@ ODD_LENGTH = 1.2
 _FINGER_BONES = {f: sum(BONE_LENGTHS_MM[f][b][0] for b in ("P1", "P2", "P3")) for f in FINGERS[1:]}
 
 
+#: The thumb's bones (P1 + P3), adult mean lengths in mm.
+_THUMB_BONES = sum(BONE_LENGTHS_MM["thumb"][b][0] for b in ("P1", "P3"))
+
+
 def _odd_fingers(landmarks: list[Landmark]) -> dict[str, tuple[float, float]]:
     """The fingers much longer or shorter than the hand's other fingers say.
 
@@ -598,25 +602,44 @@ def _odd_fingers(landmarks: list[Landmark]) -> dict[str, tuple[float, float]]:
     apart, or whose axis ran off into the palm, stands out by more than
     :data:`ODD_LENGTH` from the median of the others (with three fingers or more).
 
+    When the four fingers split two against two (a joint missed in two of them,
+    on a film turned 60 degrees), the median of the others is either pair's at
+    random: the thumb, when it agrees with one pair, then decides which pair gives
+    every finger's length.
+
     Returns
     -------
     dict of str to (ratio, distance)
         Its length over what the others give, and that MCP->TUFT distance (pixels).
     """
     at = {(lm.finger, lm.name): (lm.x, lm.y) for lm in landmarks}
-    share = {
-        f: math.dist(at[(f, "MCP")], at[(f, "TUFT")]) / (bones / _FINGER_BONES["index"])
-        for f, bones in _FINGER_BONES.items()
-        if (f, "MCP") in at and (f, "TUFT") in at
-    }
-    if len(share) < 3:
+
+    def share(f: str, bones: float) -> float | None:
+        if (f, "MCP") not in at or (f, "TUFT") not in at:
+            return None
+        return math.dist(at[(f, "MCP")], at[(f, "TUFT")]) / (bones / _FINGER_BONES["index"])
+
+    shares = {f: share(f, bones) for f, bones in _FINGER_BONES.items()}
+    v = {f: u for f, u in shares.items() if u is not None}
+    if len(v) < 3:
         return {}
+    typical = {f: float(np.median([u for g, u in v.items() if g != f])) for f in v}
+
+    def agree(a: float, b: float) -> bool:
+        return 1 / ODD_LENGTH <= a / b <= ODD_LENGTH
+
+    pairs = {frozenset(g for g in v if agree(v[g], v[f])) for f in v}
+    thumb = share("thumb", _THUMB_BONES)
+    if len(v) == 4 and len(pairs) == 2 and all(len(p) == 2 for p in pairs) and thumb:
+        level = {p: float(np.median([v[g] for g in p])) for p in pairs}
+        by_thumb = [p for p in pairs if agree(thumb, level[p])]
+        if len(by_thumb) == 1:
+            typical = {f: level[by_thumb[0]] for f in v}
     out = {}
-    for f, v in share.items():
-        typical = float(np.median([u for g, u in share.items() if g != f]))
-        ratio = v / max(typical, 1e-9)
-        if not 1 / ODD_LENGTH <= ratio <= ODD_LENGTH:
-            out[f] = (ratio, typical * _FINGER_BONES[f] / _FINGER_BONES["index"])
+    for f, u in v.items():
+        ratio = u / max(typical[f], 1e-9)
+        if not agree(ratio, 1.0):
+            out[f] = (ratio, typical[f] * _FINGER_BONES[f] / _FINGER_BONES["index"])
     return out
 
 
