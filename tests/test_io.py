@@ -294,10 +294,17 @@ class TestDicomFromOtherWriters:
             load_radiograph(self._file("MR_small_jpeg_ls_lossless.dcm"))
         assert info.value.code == "decoder-missing"
 
-    def test_jpeg_ls_near_lossless(self):
-        rg = load_radiograph(self._file("JPEGLSNearLossless_16.dcm"))
-        assert rg.meta["transfer_syntax"] == "1.2.840.10008.1.2.4.81"
-        assert rg.pixels.shape == (50, 10) and np.isfinite(rg.pixels).all()
+    @pytest.mark.parametrize(
+        ("name", "syntax", "shape"),
+        [
+            ("JPEGLSNearLossless_16.dcm", "1.2.840.10008.1.2.4.81", (50, 10)),
+            ("JPGExtended.dcm", "1.2.840.10008.1.2.4.51", (1024, 256)),  # 12-bit JPEG
+        ],
+    )
+    def test_lossy_syntaxes(self, name, syntax, shape):
+        rg = load_radiograph(self._file(name))
+        assert rg.meta["transfer_syntax"] == syntax
+        assert rg.pixels.shape == shape and np.ptp(rg.pixels) > 0.05
 
 
 class TestErrors:
