@@ -126,6 +126,48 @@ class TestHand:
         _, lab = cv2.connectedComponents(rest.astype(np.uint8))
         assert (lab == lab[250, 236]).sum() < 1.02 * finger.sum()  # apart from the line
 
+    @given(
+        st.floats(0, 180),
+        st.integers(2, 7),
+        st.lists(
+            st.tuples(st.floats(-140, 140), st.floats(-1, 30), st.floats(-60, 60)),
+            min_size=1,
+            max_size=4,
+        ),
+    )
+    @settings(max_examples=40, deadline=None)
+    def test_line_strips_take_the_line_and_leave_the_digits(self, angle, thick, digits):
+        """A thin straight line across the image at any angle goes; digits (ellipses) on one
+        side of it, at up to 60 degrees from its normal, apart, touching or reaching onto
+        it, keep at least 85 % of themselves."""
+        from xrayjoints.hand import border_band, line_strips
+
+        n = 400
+        band = border_band((n, n))
+        t = np.deg2rad(angle)
+        along, normal = np.array([np.cos(t), np.sin(t)]), np.array([-np.sin(t), np.cos(t)])
+        mid = np.array([n / 2, n / 2])
+        line = np.zeros((n, n), np.uint8)
+        a, b = (mid + sgn * 0.45 * n * along for sgn in (-1, 1))
+        cv2.line(line, tuple(int(v) for v in a), tuple(int(v) for v in b), 1, thickness=thick)
+        fingers = []
+        for u, gap, tilt in digits:
+            # the ellipse's reach along the line's normal (its support), then its centre
+            th = np.deg2rad(tilt)
+            reach = math.hypot(45 * math.cos(th), 12 * math.sin(th))
+            x, y = mid + u * along + (thick / 2 + gap + reach) * normal
+            f = np.zeros((n, n), np.uint8)
+            cv2.ellipse(f, (round(x), round(y)), (12, 45), angle + tilt, 0, 360, 1, thickness=-1)
+            fingers.append(f.astype(bool))
+        mask = line.astype(bool) | np.any(fingers, axis=0)
+        strips = line_strips(mask, band)
+        assert not (strips & ~mask).any()
+        rest = mask & ~strips
+        for f in fingers:
+            assert rest[f].mean() >= 0.85  # (the line's band across a digit's end goes)
+        near = np.any([cv2.dilate(f.astype(np.uint8), None) for f in fingers], axis=0)
+        assert rest[line.astype(bool) & ~near].mean() <= 0.2  # (a stub may stay)
+
     def test_a_straight_digit_is_no_line(self):
         """A phantom's finger can be a straight tube: it is wider than a film edge's line,
         and stays; a line shorter than LINE_LENGTH stays too."""

@@ -239,6 +239,11 @@ LINE_LENGTH = 0.4
 #: Such an edge's strip is a line at most this share of the long side deep (in the median);
 #: a digit is wider.
 LINE_DEPTH = 0.025
+#: The outline is simplified to within this many pixels (or this many 500ths of the long side)
+#: in the search for straight edges: a slightly tilted line's outline steps by a pixel.
+LINE_TOLERANCE = 1.0
+#: The strip is followed this share of the long side on beyond the straight stretch's ends.
+LINE_REACH = 0.4
 
 
 def straight_edges(
@@ -247,10 +252,11 @@ def straight_edges(
     """The long straight stretches of a mask's outline, away from the image's border band.
 
     The outline of each component is simplified (Douglas-Peucker, OpenCV's
-    ``approxPolyDP``, to within a pixel or 0.2 % of the long side); a side of the
+    ``approxPolyDP``, to within :data:`LINE_TOLERANCE` pixels); a side of the
     simplified outline :data:`LINE_LENGTH` of the long side long or longer is a
     straight edge, unless it runs along the inner edge of the border band (a
-    component that the band cuts).
+    component that the band cuts). The edge's ends lie on the line fitted (least squares)
+    to the outline's points between them.
 
     Parameters
     ----------
@@ -266,21 +272,32 @@ def straight_edges(
     h, w = mask.shape
     n = max(h, w)
     need = LINE_LENGTH * n
-    eps = max(1.0, 0.002 * n)
+    eps = max(LINE_TOLERANCE, 0.002 * LINE_TOLERANCE * n)
     contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)
     out = []
     for c in contours:
         if len(c) < 2 * need:
             continue
+        pts = c[:, 0, :].astype(float)
         poly = cv2.approxPolyDP(c, eps, closed=True)[:, 0, :].astype(float)
         for a, b in zip(poly, np.roll(poly, -1, axis=0), strict=True):
-            if np.hypot(*(b - a)) < need:
+            size = float(np.hypot(*(b - a)))
+            if size < need:
                 continue
             on_band = False
             for i, lines in ((0, (band, w - band - 1)), (1, (band, h - band - 1))):
                 on_band |= any(abs(a[i] - e) <= 1.5 and abs(b[i] - e) <= 1.5 for e in lines)
-            if not on_band:
-                out.append((a, b))
+            if on_band:
+                continue
+            # the edge's line fitted to the outline's points along it (least squares): its
+            # direction holds to a fraction of a pixel along the edge and beyond it
+            t = (b - a) / size
+            along = (pts - a) @ t
+            off = np.abs((pts - a) @ np.array([-t[1], t[0]]))
+            run = pts[(along >= 0) & (along <= size) & (off <= eps + 0.5)]
+            vx, vy, x0, y0 = cv2.fitLine(run.astype(np.float32), cv2.DIST_L2, 0, 0.01, 0.01)[:, 0]
+            d, p0 = np.array([vx, vy], float), np.array([x0, y0], float)
+            out.append((p0 + np.dot(a - p0, d) * d, p0 + np.dot(b - p0, d) * d))
     return out
 
 
@@ -311,9 +328,13 @@ def line_strips(mask: npt.NDArray[np.bool_], band: int) -> npt.NDArray[np.bool_]
     depth = max(2, round(STRIP_DEPTH * n))
     lead = 2  # the outline lies within a pixel or two of the simplified edge
     out = np.zeros(mask.shape, bool)
-    for a, b in straight_edges(mask, band):
-        size = float(np.hypot(*(b - a)))
-        t = (b - a) / size
+    ext = round(LINE_REACH * n)
+    for a0, b in straight_edges(mask, band):
+        t = (b - a0) / float(np.hypot(*(b - a0)))
+        # (on beyond both ends too: the outline's straight stretch stops where a digit
+        # touches the line, the line itself need not)
+        a = a0 - ext * t
+        size = float(np.hypot(*(b - a0))) + 2 * ext
         u = np.arange(int(size) + 1, dtype=float)
         for nrm in (np.array([-t[1], t[0]]), np.array([t[1], -t[0]])):
             v = np.arange(-lead, depth + lead + 1, dtype=float)
@@ -329,11 +350,18 @@ def line_strips(mask: npt.NDArray[np.bool_], band: int) -> npt.NDArray[np.bool_]
             start = np.where(begins.any(axis=0), 1 + np.argmax(begins, axis=0), 2 * lead + 1)
             rows = np.minimum(start[None, :] + np.arange(depth + 1)[:, None], len(v) - 1)
             shifted = np.take_along_axis(zone, rows, axis=0) & (start < 2 * lead + 1)[None, :]
+            # a column in the mask already before the edge is a digit across the line's
+            # course (beyond the straight stretch's end): thick, the strip goes on beyond it,
+            # and the digit is left whole (the line's pixels on it stay)
+            across = near[0] & ~begins.any(axis=0)
+            shifted[:, across] = True
             reach = _strip_reach(shifted, STRIP_LENGTH * n, line_depth=LINE_DEPTH * n)
+            reach[across] = 0.0
             if not reach.any():
                 continue
             # back to the image: every pixel near the edge, in the edge's frame
-            corners = np.array([a, b, a + (depth + lead) * nrm, b + (depth + lead) * nrm])
+            end = a + size * t
+            corners = np.array([a, end, a + (depth + lead) * nrm, end + (depth + lead) * nrm])
             x0, y0 = np.maximum(np.floor(corners.min(axis=0)).astype(int) - 1, 0)
             x1, y1 = np.minimum(np.ceil(corners.max(axis=0)).astype(int) + 2, (w, h))
             py, px = np.mgrid[y0:y1, x0:x1]
