@@ -1501,17 +1501,40 @@ class TestMeasure:
 
     @pytest.mark.parametrize("skew_limit", [None, np.inf])
     def test_a_negative_skewed_to_the_dark(self, monkeypatch, skew_limit):
-        """Hard phantom 7002 as a negative: only its grey levels' skewness gives it away."""
+        """Hard phantom 7002 as a negative: its grey levels' skewness gives it away, and so
+        do its doubts alone now that the negative is read with second readings (without
+        them, only the skewness did)."""
         import xrayjoints.measure as M
 
         ph = make_phantom(7002, preset="hard")
         px = (1 - ph.pixels).astype(np.float32)
         assert M._skewness(px) == pytest.approx(-M._skewness(ph.pixels))
         assert M._skewness(ph.pixels) > M.NEGATIVE_SKEW > 0 > M._skewness(px) + M.NEGATIVE_SKEW
-        if skew_limit is not None:  # without the cue the negative is read as a positive
+        if skew_limit is not None:  # without the skewness cue
             monkeypatch.setattr(M, "NEGATIVE_SKEW", skew_limit)
         m = measure(Radiograph(px, ph.spacing_mm, None, {}))
-        assert m.inverted == (skew_limit is None)
+        assert m.inverted
+
+    def test_a_negative_is_read_as_its_positive_is(self):
+        """DHA 5245 as a negative: its positive is read on a log scale (faint soft tissue),
+        but the negative was read inverted on a linear scale only, and got 14 of 19 points
+        within 3 % instead of 17. Hard phantom 7002 shows the same (an implausible thumb as a
+        negative). The negative's reading now has the positive's second readings."""
+        ph = make_phantom(7002, preset="hard")
+        pos = measure(Radiograph(ph.pixels, ph.spacing_mm, None, {}))
+        neg = measure(Radiograph((1 - ph.pixels).astype(np.float32), ph.spacing_mm, None, {}))
+        assert neg.inverted and not pos.inverted
+        # (1 - (1 - x) is x only to a float32 rounding, and a CMC, on a blurred carpus, can
+        # flip between two near-equal candidates on that: the CMCs are left out)
+        a, b = (
+            m.landmarks_table("a").query("landmark != 'CMC'").set_index(["finger", "landmark"])
+            for m in (pos, neg)
+        )
+        assert a.index.equals(b.index)
+        np.testing.assert_allclose(a[["x", "y"]], b[["x", "y"]], atol=1e-3)
+        assert sorted(i.code for i in neg.issues) == sorted(
+            ["inverted", *(i.code for i in pos.issues)]
+        )
 
     @pytest.mark.parametrize("rule", [True, False])
     def test_digits_measured_across_their_skin_where_the_mask_kept_the_bones(

@@ -241,9 +241,10 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
     threshold is read again on a log grey scale, and the second reading is
     kept (with a ``faint-soft-tissue`` warning) when it is the clearer one.
     A reading still doubtful, or one of an image whose grey levels are skewed
-    to the dark end, is compared with the image read as a negative (kept with
-    an ``inverted`` warning when that is the better reading); an image skewed
-    to the bright end, as radiographs are, never is.
+    to the dark end, is compared with the image read as a negative, inverted and
+    read as a positive is, second readings and all (kept with an ``inverted``
+    warning when that is the better reading); an image skewed to the bright
+    end, as radiographs are, never is.
 
     Parameters
     ----------
@@ -265,12 +266,32 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
     if pixels.ndim != 2 or min(pixels.shape) < 32:
         raise NoHandFoundError(f"the image is too small to hold a hand ({pixels.shape})")
     skew = _skewness(pixels)  # (once: every reading below asks for it)
+    return _measure_positive(radiograph, pixels, params, skew)
+
+
+def _measure_positive(
+    radiograph: Radiograph,
+    pixels: np.ndarray,
+    params: MeasureParams,
+    skew: float,
+    *,
+    negative: bool = False,
+) -> Measurement:
+    """:func:`measure` of `pixels` (grey levels' skewness `skew`), or of their negative.
+
+    The reading as it is (`negative` False) is compared with the negative's
+    (:func:`_or_its_negative`), which this function reads too, second readings and all.
+    """
     try:
-        result = _measure_once(radiograph, pixels, params, log_scale=False, skew=skew)
+        result = _measure_once(
+            radiograph, pixels, params, log_scale=False, negative=negative, skew=skew
+        )
     except NoHandFoundError:
         # the linear mask may have kept nothing finger-like of a faint film: the log one
         # is the last try
-        again = _measure_once(radiograph, pixels, params, log_scale=True, skew=skew)
+        again = _measure_once(
+            radiograph, pixels, params, log_scale=True, negative=negative, skew=skew
+        )
         again.issues.insert(0, _FAINT)
         return again
     faint = bool(result.meta.get("soft_threshold"))
@@ -281,7 +302,9 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
         # or as few when the soft tissue was faint and its fingertips end more clearly in
         # the background; never when its "fingertips" lie in the palm.
         try:
-            again = _measure_once(radiograph, pixels, params, log_scale=True, skew=skew)
+            again = _measure_once(
+                radiograph, pixels, params, log_scale=True, negative=negative, skew=skew
+            )
         except NoHandFoundError:
             again = None
         if again is not None:
@@ -294,7 +317,7 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
         if again is not None:
             again.issues.insert(0, _FAINT)
             result = again
-    if not result.inverted:
+    if not negative and not result.inverted:
         result = _or_its_negative(radiograph, pixels, params, result, skew)
     return result
 
@@ -324,8 +347,10 @@ def _or_its_negative(
         return result
     dark_tail = skew < -NEGATIVE_SKEW
     if _doubts(result) > 0 or nonsense or dark_tail:
+        # the negative read as a positive is, second readings and all (a negative of a
+        # faded film needs the log scale as much as the film does)
         try:
-            neg = _measure_once(radiograph, pixels, params, log_scale=False, negative=True)
+            neg = _measure_positive(radiograph, pixels, params, skew, negative=True)
         except NoHandFoundError:
             neg = None
         if neg is not None:
