@@ -306,11 +306,15 @@ def line_strips(mask: npt.NDArray[np.bool_], band: int) -> npt.NDArray[np.bool_]
 
     :func:`border_strips` for the straight edges (:func:`straight_edges`) that
     do not lie along the image's border: a film scanned askew, or lying small on
-    a larger detector, whose edge or bright margin joins the digits that touch
-    it. Along each edge the mask is followed in from the edge, across it; a
-    stretch :data:`STRIP_LENGTH` of the long side long where it stops within
-    :data:`STRIP_DEPTH` of the long side is a strip, and where a digit crosses
-    or touches it the strip's depth is interpolated, as along the border.
+    a larger detector, whose edge joins the digits that touch it. Along each
+    edge, and on for :data:`LINE_REACH` of the long side beyond its ends, the
+    mask is followed in from the edge, across it. A stretch with
+    :data:`STRIP_LENGTH` of the long side of columns where it stops within
+    :data:`STRIP_DEPTH` is a strip when it is a line: at most :data:`LINE_DEPTH`
+    deep in the median, its inner side straight (a line fitted to those
+    columns). Where a digit touches the line from the inside, the line's
+    fitted depth is cut off it; a digit across the line's course beyond the
+    edge is left whole.
 
     Parameters
     ----------
