@@ -193,7 +193,8 @@ def load_radiograph(
     return rg
 
 
-def _short(exc: BaseException) -> str:
+def _short(exc: BaseException | str) -> str:
+    """An exception's message (or a text) on one line, at most 160 characters."""
     text = " ".join(str(exc).split())
     return text[:160] if text else "no details"
 
@@ -451,7 +452,7 @@ def _load_dicom(path: Path, max_pixels: int) -> Radiograph:
             reasons = [r.strip() for r in str(exc).splitlines()[1:] if r.strip()]
             raise ImageReadError(
                 f"damaged {getattr(tsuid, 'name', tsuid)} pixel data: "
-                f"{_short(RuntimeError(reasons[0] if reasons else text))}",
+                f"{_short(reasons[0] if reasons else text)}",
                 code="unreadable",
             ) from None
         if "plugin" in text.lower() or "decod" in text.lower() or "handler" in text.lower():
