@@ -182,6 +182,40 @@ class TestDicom:
         assert (rg.pixels <= 1e-6).mean() > 0.2
         assert (rg.pixels >= 1 - 1e-6).mean() > 0.2
 
+    @pytest.mark.parametrize(
+        ("photometric", "signed", "pad"),
+        [("MONOCHROME2", False, 0), ("MONOCHROME2", True, -32768), ("MONOCHROME1", False, 4095)],
+    )
+    def test_pixel_padding_is_air(self, tmp_path, photometric, signed, pad):
+        """Pixel Padding Value (PS3.3 C.7.5.1.1.2) marks the pixels outside the exposed
+        field: they are shown as air (the darkest of the picture) and do not stretch the
+        grey range, which squeezed the picture into a tenth of it."""
+        import pydicom
+
+        arr = (1000 + 2 * gradient(60, 40, dtype=np.uint16) // 64).astype(np.int32)
+        arr[:, :8] = pad
+        path = write_dicom(
+            tmp_path / "a.dcm",
+            arr.astype(np.int16 if signed else np.uint16),
+            photometric=photometric,
+            bits_stored=16 if signed else 12,
+            slope=1.0,
+            intercept=0.0,
+        )
+        ds = pydicom.dcmread(path)
+        if signed:
+            ds.PixelRepresentation = 1
+        ds.add_new(0x00280120, "SS" if signed else "US", pad)  # Pixel Padding Value
+        ds.save_as(path)
+        rg = load_radiograph(path)
+        content = rg.pixels[:, 8:]
+        assert np.ptp(content) > 0.99  # the picture spans the grey range
+        assert (rg.pixels[:, :8] == rg.pixels.min()).all()  # padding is the darkest: air
+        if photometric == "MONOCHROME1":  # (bright stored values are dark: the content inverted)
+            assert content[0, 0] > content[-1, -1]
+        else:
+            assert content[0, 0] < content[-1, -1]
+
     @pytest.mark.parametrize("kind", ["rle", "j2k"])
     def test_compressed_lossless(self, tmp_path, kind):
         arr = gradient(128, 96, dtype=np.uint16)

@@ -465,11 +465,17 @@ def _load_dicom(path: Path, max_pixels: int) -> Radiograph:
     if arr.ndim != 2:
         raise ImageReadError(f"unexpected DICOM pixel layout {arr.shape}", code="unsupported")
     bits_stored = int(ds.get("BitsStored", arr.dtype.itemsize * 8) or 8)
+    padded = _padding(ds, arr)
     out = apply_modality_lut(arr, ds)
     has_voi = ("WindowCenter" in ds and "WindowWidth" in ds) or "VOILUTSequence" in ds
     if has_voi:
         out = apply_voi_lut(out, ds, prefer_lut=True)
     out = np.asarray(out, dtype=np.float64)
+    if padded is not None:
+        # padding (outside the exposed field) is shown as the darkest of the picture, air,
+        # and does not stretch the grey range
+        rest = out[~padded]
+        out[padded] = rest.max() if photometric == "MONOCHROME1" else rest.min()
     lo, hi = float(out.min()), float(out.max())
     if has_voi:
         # apply_voi_lut maps into the stored range; normalise that range, not the content
@@ -502,6 +508,31 @@ def _load_dicom(path: Path, max_pixels: int) -> Radiograph:
         "modality": str(ds.get("Modality", "")),
     }
     return Radiograph(pixels, spacing, side, meta)
+
+
+def _padding(ds: Any, arr: np.ndarray) -> np.ndarray | None:
+    """The pixels that Pixel Padding Value (and Range Limit) mark as padding, or None.
+
+    PS3.3 C.7.5.1.1.2: stored values from the padding value to the range limit
+    (or equal to the value alone) lie outside the image's exposed field. None
+    when the data set declares no padding, or when it would cover every pixel
+    or none.
+    """
+    value = ds.get("PixelPaddingValue")
+    if value is None or isinstance(value, (list, tuple)):
+        return None
+    limit = ds.get("PixelPaddingRangeLimit", value)
+    try:
+        ends = [int(value), int(limit)]
+    except (TypeError, ValueError):
+        return None
+    if ds.get("PixelRepresentation", 0) == 1:
+        # (an "US or SS" value read as unsigned: the signed value it stands for)
+        bits = int(ds.get("BitsAllocated", arr.dtype.itemsize * 8) or 16)
+        ends = [e - 2**bits if e >= 2 ** (bits - 1) else e for e in ends]
+    lo, hi = sorted(ends)
+    padded = (arr >= lo) & (arr <= hi)
+    return padded if padded.any() and not padded.all() else None
 
 
 def _dicom_spacing(ds: Any) -> tuple[float | None, str | None]:
