@@ -347,6 +347,27 @@ class TestCompareCLI:
         assert set(agr.unit) == {"mm"}
         assert "Images compared: 3" in capsys.readouterr().out
 
+    def test_summary_gives_the_figures_without_cmc_too(self, tmp_path, capsys):
+        """DHA: the pooled figures take in the CMCs (optional, rougher: 40 % within 2 mm)
+        and read 80 % within 2 mm, where the landmarks of the lengths give 90.5 %."""
+        manual = _manual()
+        cmc = manual[manual.landmark == "MCP"].assign(landmark="CMC", y=lambda t: t.y + 300)
+        manual = pd.concat([manual, cmc], ignore_index=True)
+        manual.to_csv(tmp_path / "manual.csv", index=False)
+        # every point 5 px off, the CMCs 50 px
+        shift = np.where(manual.landmark == "CMC", 50.0, 5.0)
+        det = manual.assign(x=manual.x + shift, confidence=0.9, side="left")
+        run = tmp_path / "run"
+        run.mkdir()
+        det.to_csv(run / "landmarks.csv", index=False)
+        out = tmp_path / "cmp"
+        assert main(["compare", str(run), str(tmp_path / "manual.csv"), "-o", str(out)]) == 0
+        text = (out / "summary.md").read_text()
+        line = next(ln for ln in text.splitlines() if "without CMC" in ln)
+        assert "24 matched" in line and "mean 5.00 px, median 5.00 px" in line
+        pooled = next(ln for ln in text.splitlines() if ln.startswith("- error:"))
+        assert "mean 14.00 px" in pooled  # (24 points 5 px off, 6 CMCs 50 px)
+
     def test_manual_lengths_only(self, tmp_path, capsys):
         run = self._tables(tmp_path)
         wide = pd.DataFrame(

@@ -403,9 +403,12 @@ def _run_compare(args: argparse.Namespace) -> int:
     all_mm = len(man_spacing) == len(keymap)
 
     summary = pd.DataFrame(columns=compare.SUMMARY_COLUMNS)
+    without_cmc = None
     if manual_lm is not None:
         errors, presence = compare.landmark_errors(det_lm, manual_lm, man_spacing)
         summary = compare.landmark_summary(errors, presence)
+        if (errors.landmark == "CMC").any():
+            without_cmc = compare.error_stats(errors[errors.landmark != "CMC"])
         atomic_write_csv(errors, out / "landmark_errors.csv")
         atomic_write_csv(summary, out / "landmark_summary.csv")
         error_boxplot_png(errors, "mm" if all_mm else "px", out / "error_by_landmark.png")
@@ -435,7 +438,9 @@ def _run_compare(args: argparse.Namespace) -> int:
     for seg, g in pairs.groupby("segment"):
         if len(g) >= 2:
             bland_altman_png(g, str(seg), unit, out / f"bland_altman_{seg}.png")
-    text = summary_markdown(summary, agreement, n_images=len(keymap), notes=notes)
+    text = summary_markdown(
+        summary, agreement, n_images=len(keymap), notes=notes, without_cmc=without_cmc
+    )
     atomic_write_text(text, out / "summary.md")
     print(text)
     return EXIT_OK

@@ -20,6 +20,7 @@ __all__ = [
     "ERROR_COLUMNS",
     "SDR_RADII_MM",
     "SUMMARY_COLUMNS",
+    "error_stats",
     "icc_2_1",
     "landmark_errors",
     "landmark_summary",
@@ -124,7 +125,11 @@ def landmark_errors(
     return pair[ERROR_COLUMNS].reset_index(drop=True), presence.reset_index(drop=True)
 
 
-def _err_stats(err: pd.DataFrame) -> dict[str, float]:
+def error_stats(err: pd.DataFrame) -> dict[str, float]:
+    """Pooled figures of rows of ``landmark_errors.csv``.
+
+    As in ``landmark_summary.csv``: n, mean, sd, median and p95 in px and mm, and the SDRs.
+    """
     out: dict[str, float] = {"n": len(err)}
     for unit in ("px", "mm"):
         e = err[f"error_{unit}"].dropna().to_numpy()
@@ -160,7 +165,7 @@ def landmark_summary(errors: pd.DataFrame, presence: pd.DataFrame) -> pd.DataFra
         if sel_p.empty:
             continue
         row = {"finger": f, "landmark": m}
-        row.update(_err_stats(sel_e))
+        row.update(error_stats(sel_e))
         row["missing"] = int((sel_p.in_manual & ~sel_p.in_detected).sum())
         row["extra"] = int((~sel_p.in_manual & sel_p.in_detected).sum())
         rows.append(row)

@@ -156,8 +156,15 @@ def _f(value: float, digits: int = 2) -> str:
     return "–" if value != value else f"{value:.{digits}f}"
 
 
-def summary_markdown(summary, agreement, *, n_images: int, notes: list[str]) -> str:
-    """``summary.md``: the headline figures of a comparison."""
+def summary_markdown(
+    summary, agreement, *, n_images: int, notes: list[str], without_cmc: dict | None = None
+) -> str:
+    """``summary.md``: the headline figures of a comparison.
+
+    `without_cmc` (the pooled figures of every landmark but CMC, see
+    :func:`xrayjoints.compare.error_stats`) adds a line for the landmarks the paper's
+    lengths need: CMC is optional and rougher, and pools into the figures above.
+    """
     lines = ["# xrayjoints comparison", "", f"Images compared: {n_images}", ""]
     if not summary.empty:
         pooled = summary[(summary.finger == "all") & (summary.landmark == "all")]
@@ -179,6 +186,17 @@ def summary_markdown(summary, agreement, *, n_images: int, notes: list[str]) -> 
                     f"{100 * p.sdr_2_5mm:.1f} / {100 * p.sdr_3mm:.1f} / "
                     f"{100 * p.sdr_4mm:.1f} / {100 * p.sdr_10mm:.1f} %"
                 )
+            if without_cmc and without_cmc.get("n"):
+                w = without_cmc
+                line = (
+                    f"- without CMC (optional, rougher): {int(w['n'])} matched, error mean "
+                    f"{w[f'mean_{u}']:.2f} {u}, median {w[f'median_{u}']:.2f} {u}"
+                )
+                if mm:
+                    line += (
+                        f", within 2 / 4 mm {100 * w['sdr_2mm']:.1f} / {100 * w['sdr_4mm']:.1f} %"
+                    )
+                lines.append(line)
             lines += [
                 "",
                 f"| landmark | n | missing | mean ({u}) | median ({u}) | p95 ({u}) |"
