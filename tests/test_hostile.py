@@ -275,6 +275,16 @@ def seeds(tmp_path_factory, hand_png):
         write_image(d / "a", small, fmt, 0.8, "left")
         for fmt in ("png16", "png8", "tiff16", "jpg", "dicom")
     ]
+    # the DICOM again as a bare data set (no preamble, no file meta), as old archives hold it
+    import pydicom
+
+    ds = pydicom.dcmread(files[-1])
+    del ds.file_meta
+    ds.preamble = None
+    bare = d / "bare.dcm"
+    ds.save_as(bare, implicit_vr=True, little_endian=True, enforce_file_format=False)
+    assert bare.read_bytes()[:2] == b"\x08\x00" and load_radiograph(bare).pixels.size
+    files.append(bare)
     return [f.read_bytes() for f in files], [f.suffix for f in files]
 
 
