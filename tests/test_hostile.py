@@ -162,6 +162,26 @@ def test_a_damaged_dicom_is_one_line_without_traceback(tmp_path):
     assert len(lines) == 1 and "damaged JPEG 2000" in lines[0], err
 
 
+def test_a_batch_reads_each_image_once(hand_png, monkeypatch):
+    """The record's SHA-256 comes from the read that decodes the image (it was read twice)."""
+    import builtins
+    import hashlib
+
+    hand, _ph = hand_png
+    opened = []
+    real_open = builtins.open
+
+    def counting(file, *args, **kwargs):
+        if str(file) == str(hand):
+            opened.append(file)
+        return real_open(file, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "open", counting)
+    rec = process_image(ImageItem(str(hand), "hand.png"), spacing_mm=SPACING)
+    assert rec.ok and len(opened) == 1
+    assert rec.sha256 == hashlib.sha256(hand.read_bytes()).hexdigest()
+
+
 def test_find_images_does_not_follow_link_loops(tmp_path):
     (tmp_path / "a").mkdir()
     cv2.imwrite(str(tmp_path / "a" / "x.png"), np.zeros((4, 4), np.uint8))

@@ -238,6 +238,50 @@ class TestDicom:
         assert info.value.code == "no-pixel-data"
 
 
+class TestOneRead:
+    """A file is read once: the decoders work from memory, and a batch's hash comes from the
+    same bytes (on a network share every read of a large DICOM costs)."""
+
+    @pytest.mark.parametrize("kind", ["png", "tiff", "dicom", "jpeg"])
+    def test_the_file_is_opened_once(self, tmp_path, monkeypatch, kind):
+        import builtins
+        import hashlib
+
+        arr = gradient(64, 48, dtype=np.uint16)
+        if kind == "png":
+            path = tmp_path / "a.png"
+            cv2.imwrite(str(path), arr)
+        elif kind == "jpeg":
+            path = tmp_path / "a.jpg"
+            cv2.imwrite(str(path), (arr >> 8).astype(np.uint8))
+        elif kind == "tiff":
+            path = tmp_path / "a.tif"
+            tifffile.imwrite(path, arr)
+        else:
+            path = write_dicom(tmp_path / "a.dcm", arr, bits_stored=16)
+        opened = []
+        real_open = builtins.open
+
+        def counting(file, *args, **kwargs):
+            if str(file) == str(path):
+                opened.append(file)
+            return real_open(file, *args, **kwargs)
+
+        monkeypatch.setattr(builtins, "open", counting)
+        rg = load_radiograph(path, sha256=True)
+        assert len(opened) == 1
+        assert rg.meta["sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
+
+    def test_a_file_too_large_for_any_image_is_not_read(self, tmp_path):
+        path = tmp_path / "huge.png"
+        with open(path, "wb") as fh:  # (sparse: no disk is used)
+            fh.write(b"\x89PNG\r\n\x1a\n")
+            fh.truncate(100 << 20)
+        with pytest.raises(ImageReadError, match="refused before reading") as info:
+            load_radiograph(path, max_pixels=1000)
+        assert info.value.code == "too-large"
+
+
 class TestDicomFromOtherWriters:
     """DICOM files written by other software: pydicom's own test files (shipped with it)."""
 

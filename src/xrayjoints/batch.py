@@ -210,11 +210,13 @@ def process_image(
     from .stats import lengths_from_landmarks
 
     t0 = time.perf_counter()
-    rec = ImageRecord(item.key, item.path, _sha256(item.path))
+    rec = ImageRecord(item.key, item.path)
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            rg = load_radiograph(item.path, spacing_mm=spacing_mm)
+            # (the file's hash from the same read as its pixels)
+            rg = load_radiograph(item.path, spacing_mm=spacing_mm, sha256=True)
+            rec.sha256 = rg.meta["sha256"]
             m = measure(rg, params)
         for w in caught:
             if issubclass(w.category, XrayJointsWarning):
@@ -256,6 +258,8 @@ def process_image(
                 f"{Path(where.filename).name}:{where.lineno}); please report it",
             )
         )
+    if rec.sha256 is None:  # (a file that could not be read as an image: hashed on its own)
+        rec.sha256 = _sha256(item.path)
     rec.seconds = time.perf_counter() - t0
     return rec
 

@@ -10,6 +10,8 @@ pixel is decoded, so a decompression bomb costs nothing.
 from __future__ import annotations
 
 import contextlib
+import hashlib
+import io
 import logging
 import math
 import os
@@ -40,6 +42,11 @@ log = logging.getLogger(__name__)
 
 #: Refuse images that claim more pixels than this (before decoding them).
 MAX_PIXELS = 100_000_000
+#: A file larger than this many bytes per pixel of the largest image (plus
+#: :data:`FILE_SLACK`) is refused before it is read: no image format stores more
+#: (DICOM float pixels are 8 bytes, a 64-bit RGBA TIFF 8).
+FILE_BYTES_PER_PIXEL = 8
+FILE_SLACK = 64 << 20
 
 #: File name endings that a folder walk picks up.
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".dcm", ".dicom", ".dic")
@@ -114,8 +121,11 @@ def load_radiograph(
     *,
     spacing_mm: float | None = None,
     max_pixels: int = MAX_PIXELS,
+    sha256: bool = False,
 ) -> Radiograph:
     """Read an image file as a bone-bright float radiograph.
+
+    The file is read once, and decoded from memory.
 
     Parameters
     ----------
@@ -124,7 +134,11 @@ def load_radiograph(
     spacing_mm : float, optional
         Pixel size in mm; overrides what the file says.
     max_pixels : int, optional
-        Refuse images larger than this, before decoding.
+        Refuse images larger than this, before decoding (and files larger than
+        any image of that size could be, before reading them).
+    sha256 : bool, optional
+        Put the SHA-256 of the file's bytes in ``meta["sha256"]`` (a batch's
+        record of its inputs), from the same read.
 
     Returns
     -------
@@ -141,7 +155,14 @@ def load_radiograph(
     name = str(p)
     try:
         with open(p, "rb") as fh:
-            head = fh.read(132)
+            if os.fstat(fh.fileno()).st_size > FILE_BYTES_PER_PIXEL * max_pixels + FILE_SLACK:
+                raise ImageReadError(
+                    f"the file is larger than an image of {max_pixels:,} pixels could be; "
+                    "refused before reading",
+                    code="too-large",
+                    path=name,
+                )
+            data = fh.read()
     except PermissionError:
         raise ImageReadError(
             "permission denied: cannot read the file", code="permission-denied", path=name
@@ -152,14 +173,14 @@ def load_radiograph(
         raise ImageReadError("no such file", code="missing-file", path=name) from None
     except OSError as exc:
         raise ImageReadError(f"cannot open: {exc.strerror or exc}", path=name) from None
-    if not head:
+    if not data:
         raise ImageReadError("the file is empty (0 bytes)", code="empty-file", path=name)
-    fmt = sniff_format(head, p.suffix)
+    fmt = sniff_format(data[:132], p.suffix)
     try:
         if fmt == "dicom":
-            rg = _load_dicom(p, max_pixels)
+            rg = _load_dicom(data, max_pixels)
         elif fmt in ("png", "jpeg", "tiff"):
-            rg = _load_raster(p, fmt, max_pixels)
+            rg = _load_raster(data, fmt, max_pixels)
         else:
             raise ImageReadError(
                 "not a PNG, JPEG, TIFF or DICOM file (unrecognised content)", code="unreadable"
@@ -180,6 +201,8 @@ def load_radiograph(
         rg.meta["spacing_source"] = "user"
         rg.spacing_mm = float(spacing_mm)
     rg.meta["source"] = name
+    if sha256:
+        rg.meta["sha256"] = hashlib.sha256(data).hexdigest()
     px = rg.pixels
     if not np.isfinite(px).all():
         raise ImageReadError("pixels are not finite numbers", code="unreadable", path=name)
@@ -258,7 +281,7 @@ def _greyscale(arr: np.ndarray) -> np.ndarray:
     return arr[:, :, 1]
 
 
-def _header_size(path: Path, fmt: str) -> tuple[int, int, str]:
+def _header_size(data: bytes, fmt: str) -> tuple[int, int, str]:
     """(rows, cols, mode) from the header alone, without decoding pixels.
 
     TIFF headers are read by tifffile (BigTIFF and planar layouts included, which
@@ -267,7 +290,7 @@ def _header_size(path: Path, fmt: str) -> tuple[int, int, str]:
     if fmt == "tiff":
         import tifffile
 
-        with tifffile.TiffFile(path) as tf:
+        with tifffile.TiffFile(io.BytesIO(data)) as tf:
             n_pages = len(tf.pages)
             page = tf.pages[0]
             h, w = int(page.imagelength), int(page.imagewidth)
@@ -281,21 +304,21 @@ def _header_size(path: Path, fmt: str) -> tuple[int, int, str]:
     from PIL import Image
 
     Image.MAX_IMAGE_PIXELS = None  # we check the size ourselves
-    with Image.open(path) as im:
+    with Image.open(io.BytesIO(data)) as im:
         w, h = im.size
         mode = im.mode
     return h, w, mode
 
 
-def _load_raster(path: Path, fmt: str, max_pixels: int) -> Radiograph:
-    rows, cols, mode = _header_size(path, fmt)
+def _load_raster(data: bytes, fmt: str, max_pixels: int) -> Radiograph:
+    rows, cols, mode = _header_size(data, fmt)
     _check_size(rows, cols, max_pixels)
     meta: dict[str, Any] = {"format": fmt, "original_shape": (rows, cols), "mode": mode}
     spacing = None
     if fmt == "tiff":
         import tifffile
 
-        with tifffile.TiffFile(path) as tf:
+        with tifffile.TiffFile(io.BytesIO(data)) as tf:
             page = tf.pages[0]
             arr = page.asarray()
             spacing = _tiff_spacing(page)
@@ -309,9 +332,8 @@ def _load_raster(path: Path, fmt: str, max_pixels: int) -> Radiograph:
         arr = _greyscale(arr)
         pixels, depth = _to_float(arr, bits if bits in (8, 12) else None)
     else:
-        data = np.fromfile(path, dtype=np.uint8)
         with _quiet_stderr():  # libpng/libjpeg print their own complaints about damaged files
-            arr = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
+            arr = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
         if arr is None:
             raise ImageReadError(f"damaged {fmt.upper()} file: the decoder returned nothing")
         if arr.shape[:2] != (rows, cols):
@@ -369,7 +391,7 @@ def _tiff_spacing(page: Any) -> float | None:
 _BARE_GROUPS = (0x0002, 0x0008)
 
 
-def _bare_dataset(path: Path) -> Any:
+def _bare_dataset(data: bytes) -> Any:
     """A DICOM data set stored without the preamble and file meta, or None.
 
     Read (with pydicom's ``force``) only when the file begins with the tag of
@@ -378,8 +400,7 @@ def _bare_dataset(path: Path) -> Any:
     """
     import pydicom
 
-    with path.open("rb") as fh:
-        head = fh.read(2)
+    head = data[:2]
     if len(head) < 2 or not {
         int.from_bytes(head, "little"),
         int.from_bytes(head, "big"),
@@ -389,21 +410,21 @@ def _bare_dataset(path: Path) -> Any:
         with warnings.catch_warnings():
             # (forced parsing of a damaged file warns of every odd value it meets)
             warnings.simplefilter("ignore")
-            ds = pydicom.dcmread(path, force=True, defer_size="1 KB")
+            ds = pydicom.dcmread(io.BytesIO(data), force=True)
     except Exception:  # (pydicom's errors on a damaged file are of many kinds)
         return None
     return ds if len(ds) else None
 
 
-def _load_dicom(path: Path, max_pixels: int) -> Radiograph:
+def _load_dicom(data: bytes, max_pixels: int) -> Radiograph:
     import pydicom
     from pydicom.errors import InvalidDicomError
     from pydicom.pixels import apply_modality_lut, apply_voi_lut
 
     try:
-        ds = pydicom.dcmread(path, stop_before_pixels=False, defer_size="1 KB")
+        ds = pydicom.dcmread(io.BytesIO(data))
     except InvalidDicomError:
-        ds = _bare_dataset(path)
+        ds = _bare_dataset(data)
         if ds is None:
             raise ImageReadError(
                 "not a DICOM file (no DICM preamble and no readable data set)", code="unreadable"
