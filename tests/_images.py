@@ -1,4 +1,5 @@
-"""Small image files written by the tests themselves (each in the tool's real structure)."""
+"""Small image files written by the tests themselves (each in the tool's real structure), and
+a counter of the opens of a file."""
 
 from __future__ import annotations
 
@@ -107,3 +108,19 @@ def png_claiming(path: Path, width: int, height: int) -> Path:
         b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", idat) + chunk(b"IEND", b"")
     )
     return path
+
+
+def count_opens(monkeypatch, path: Path) -> list:
+    """Record every ``open`` of `path` from now on (the list grows by one per open)."""
+    import builtins
+
+    opened: list = []
+    real_open = builtins.open
+
+    def counting(file, *args, **kwargs):
+        if str(file) == str(path):
+            opened.append(file)
+        return real_open(file, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "open", counting)
+    return opened

@@ -25,7 +25,7 @@ from xrayjoints.io import Radiograph, load_radiograph
 from xrayjoints.measure import measure
 from xrayjoints.synth import make_phantom, write_image
 
-from ._images import png_claiming, write_dicom
+from ._images import count_opens, png_claiming, write_dicom
 
 SPACING = 0.2
 
@@ -164,19 +164,10 @@ def test_a_damaged_dicom_is_one_line_without_traceback(tmp_path):
 
 def test_a_batch_reads_each_image_once(hand_png, monkeypatch):
     """The record's SHA-256 comes from the read that decodes the image (it was read twice)."""
-    import builtins
     import hashlib
 
     hand, _ph = hand_png
-    opened = []
-    real_open = builtins.open
-
-    def counting(file, *args, **kwargs):
-        if str(file) == str(hand):
-            opened.append(file)
-        return real_open(file, *args, **kwargs)
-
-    monkeypatch.setattr(builtins, "open", counting)
+    opened = count_opens(monkeypatch, hand)
     rec = process_image(ImageItem(str(hand), "hand.png"), spacing_mm=SPACING)
     assert rec.ok and len(opened) == 1
     assert rec.sha256 == hashlib.sha256(hand.read_bytes()).hexdigest()

@@ -14,7 +14,7 @@ from PIL import Image
 from xrayjoints.errors import ImageReadError, InputError, XrayJointsWarning
 from xrayjoints.io import load_radiograph, read_spacing_table, spacing_for
 
-from ._images import gradient, png_claiming, write_dicom
+from ._images import count_opens, gradient, png_claiming, write_dicom
 
 
 class TestRaster:
@@ -244,7 +244,6 @@ class TestOneRead:
 
     @pytest.mark.parametrize("kind", ["png", "tiff", "dicom", "jpeg"])
     def test_the_file_is_opened_once(self, tmp_path, monkeypatch, kind):
-        import builtins
         import hashlib
 
         arr = gradient(64, 48, dtype=np.uint16)
@@ -259,15 +258,7 @@ class TestOneRead:
             tifffile.imwrite(path, arr)
         else:
             path = write_dicom(tmp_path / "a.dcm", arr, bits_stored=16)
-        opened = []
-        real_open = builtins.open
-
-        def counting(file, *args, **kwargs):
-            if str(file) == str(path):
-                opened.append(file)
-            return real_open(file, *args, **kwargs)
-
-        monkeypatch.setattr(builtins, "open", counting)
+        opened = count_opens(monkeypatch, path)
         rg = load_radiograph(path, sha256=True)
         assert len(opened) == 1
         assert rg.meta["sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
