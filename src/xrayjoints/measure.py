@@ -266,10 +266,10 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
     if pixels.ndim != 2 or min(pixels.shape) < 32:
         raise NoHandFoundError(f"the image is too small to hold a hand ({pixels.shape})")
     skew = _skewness(pixels)  # (once: every reading below asks for it)
-    return _measure_positive(radiograph, pixels, params, skew)
+    return _measure_readings(radiograph, pixels, params, skew)
 
 
-def _measure_positive(
+def _measure_readings(
     radiograph: Radiograph,
     pixels: np.ndarray,
     params: MeasureParams,
@@ -277,9 +277,10 @@ def _measure_positive(
     *,
     negative: bool = False,
 ) -> Measurement:
-    """:func:`measure` of `pixels` (grey levels' skewness `skew`), or of their negative.
+    """The readings of `pixels` (grey levels' skewness `skew`), or of their negative.
 
-    The reading as it is (`negative` False) is compared with the negative's
+    A linear reading, and the log-scale one when it has doubts or its soft tissue was
+    faint. The image as it is (`negative` False) is then compared with its negative
     (:func:`_or_its_negative`), which this function reads too, second readings and all.
     """
     try:
@@ -350,7 +351,7 @@ def _or_its_negative(
         # the negative read as a positive is, second readings and all (a negative of a
         # faded film needs the log scale as much as the film does)
         try:
-            neg = _measure_positive(radiograph, pixels, params, skew, negative=True)
+            neg = _measure_readings(radiograph, pixels, params, skew, negative=True)
         except NoHandFoundError:
             neg = None
         if neg is not None:
@@ -644,8 +645,7 @@ def _odd_fingers(landmarks: list[Landmark]) -> dict[str, tuple[float, float]]:
             return None
         return math.dist(at[(f, "MCP")], at[(f, "TUFT")]) / (bones / _FINGER_BONES["index"])
 
-    shares = {f: share(f, bones) for f, bones in _FINGER_BONES.items()}
-    v = {f: u for f, u in shares.items() if u is not None}
+    v = {f: u for f, bones in _FINGER_BONES.items() if (u := share(f, bones)) is not None}
     if len(v) < 3:
         return {}
     typical = {f: float(np.median([u for g, u in v.items() if g != f])) for f in v}
