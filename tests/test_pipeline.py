@@ -734,6 +734,28 @@ class TestJoints:
         for name, at in zip(["DIP", "PIP", "MCP"], [180, 450, 730], strict=True):
             assert found.positions[name] == pytest.approx(at, abs=1.5)
 
+    @pytest.mark.parametrize("ramp", [0.0, 0.06])
+    def test_a_ramp_of_the_ground_is_not_the_skin(self, ramp):
+        """RSNA 1707's thumb: the ground darkens towards the film's edge beyond the tip.
+
+        The ground rises slowly towards the skin; it crosses the far end's level early,
+        but the skin is the clear step further on.
+        """
+        n = 900
+        s = np.arange(n, dtype=float)
+        v = 0.1 + ramp * np.clip(s / 60.0, 0, 1)  # (the ramp: 0.06 over 60 px)
+        v[60:] = 0.2 + ramp  # skin at 60 (a faint soft-tissue step: 0.1)
+        v[85:] = 0.6  # tuft at 85
+        v += np.where(s > 85, 0.0003 * (s - 85), 0)
+        for d in (180, 450, 730):
+            v -= 0.25 * np.exp(-0.5 * ((s - d) / 2.0) ** 2)
+        from scipy import ndimage as ndi
+
+        prof = Profile(s, ndi.gaussian_filter1d(v, 1.5), np.column_stack([s, np.zeros(n)]))
+        found = locate_landmarks(prof, "middle", 100.0, tip_index=70)
+        assert found.positions["TIP"] == pytest.approx(60, abs=2)
+        assert found.positions["TUFT"] == pytest.approx(85, abs=3)
+
     def test_the_hands_length_prior_picks_the_mcp_it_gives(self):
         """With the TUFT-to-MCP distance the other fingers give, that MCP wins over a decoy."""
         n = 1000

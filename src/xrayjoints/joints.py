@@ -193,6 +193,11 @@ def _parabola_min(values: np.ndarray, s: np.ndarray, i: int) -> float:
     return float(s[i])
 
 
+#: The skin's step is the first rise along the profile at least this share as steep as the
+#: steepest one before the skeleton's tip (the bone's tuft, or the skin itself).
+SKIN_STEP = 0.15
+
+
 def locate_landmarks(
     profile: Profile,
     finger: str,
@@ -243,9 +248,24 @@ def locate_landmarks(
         (i for i in range(len(above) - run) if above[i : i + run].all()),
         int(np.argmax(grad[: hi_tip + 1])),
     )
-    # the steepest point of that rise, then the soft-tissue plateau just inside
+    # the steepest point of that rise
     a0, a1 = max(0, i_skin - px(0.05)), min(n - 2, i_skin + px(0.1))
     i_skin = a0 + int(np.argmax(grad[a0 : a1 + 1]))
+    steep = grad[: hi_tip + 1]
+    if grad[i_skin] < SKIN_STEP * float(steep.max()):
+        # no step there: a slow ramp of the ground (a film darker towards its edge) crept
+        # above the far end's level before the skin did. The skin is the first clear step
+        # further on (not a wiggle just before a steeper rise)
+        r, k = px(0.03), px(0.08)
+        ahead = ndi.maximum_filter1d(steep, size=k + 1, origin=-(k // 2), mode="nearest")
+        peak = (
+            (ndi.maximum_filter1d(steep, size=2 * r + 1, mode="nearest") == steep)
+            & (steep >= SKIN_STEP * float(steep.max()))
+            & (steep >= 0.5 * ahead)
+        )
+        steps = np.flatnonzero(peak[a1:]) + a1
+        if len(steps):
+            i_skin = int(steps[0])
     j0, j1 = min(n - 1, i_skin + px(0.05)), min(n - 1, i_skin + px(0.1))
     soft = float(np.median(v[j0 : j1 + 1]))
     if soft - bg < 3 * noise:
