@@ -168,6 +168,25 @@ class TestHand:
         near = np.any([cv2.dilate(f.astype(np.uint8), None) for f in fingers], axis=0)
         assert rest[line.astype(bool) & ~near].mean() <= 0.2  # (a stub may stay)
 
+    @pytest.mark.parametrize("angle", [0.0, 30.0, 45.0, 135.0])
+    def test_a_line_just_long_enough_is_found_at_any_angle(self, angle):
+        """RSNA 1643 turned 45 degrees: its film's edge, 0.45 of the image long, was kept.
+
+        An outline's length is its arc length: a diagonal outline has fewer points
+        (one per pixel step, each up to 1.4 pixels long)."""
+        from xrayjoints.hand import LINE_LENGTH, border_band, line_strips, straight_edges
+
+        n = 400
+        band = border_band((n, n))
+        t = np.deg2rad(angle)
+        half = 0.5 * (LINE_LENGTH + 0.05) * n * np.array([np.cos(t), np.sin(t)])
+        a, b = n / 2 - half, n / 2 + half
+        mask = np.zeros((n, n), np.uint8)
+        cv2.line(mask, tuple(int(v) for v in a), tuple(int(v) for v in b), 1, thickness=3)
+        mask = mask.astype(bool)
+        assert len(straight_edges(mask, band)) == 2  # (its two sides)
+        assert line_strips(mask, band)[mask].mean() > 0.95
+
     def test_a_straight_digit_is_no_line(self):
         """A phantom's finger can be a straight tube: it is wider than a film edge's line,
         and stays; a line shorter than LINE_LENGTH stays too."""

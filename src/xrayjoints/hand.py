@@ -276,7 +276,7 @@ def straight_edges(
     contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)
     out = []
     for c in contours:
-        if len(c) < 2 * need:
+        if cv2.arcLength(c, True) < 2 * need:  # (not its point count: a diagonal has fewer)
             continue
         pts = c[:, 0, :].astype(float)
         poly = cv2.approxPolyDP(c, eps, closed=True)[:, 0, :].astype(float)
