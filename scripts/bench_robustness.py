@@ -44,9 +44,10 @@ from xrayjoints.errors import XrayJointsError
 from xrayjoints.io import Radiograph, load_radiograph
 from xrayjoints.measure import measure
 
-MODES = "none,shift,blur,rot5,rot-10,rot30,rot10film,pad1.6,half,lowcontrast,gamma,negative".split(
-    ","
-)
+MODES = (
+    "none,shift,blur,rot5,rot-10,rot30,rot45,rot60,rot90,rot10film,pad1.6,half,lowcontrast,gamma,"
+    "negative"
+).split(",")
 
 
 def _border_level(px: np.ndarray) -> float:
