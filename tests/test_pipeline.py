@@ -1860,3 +1860,18 @@ def test_real_film_turned_60_degrees_two_against_two(real_data, monkeypatch, rul
         monkeypatch.setattr(M, "_THUMB_BONES", np.inf)  # (no thumb to decide)
     m = measure(Radiograph(px, None, None, {}))
     assert (_share_within_3pct(m, manual, "1555.png") >= 0.6) == rule  # (12 of 19)
+
+
+def test_real_film_turned_45_degrees_loses_its_edge(real_data):
+    """RSNA 1643 turned by 45 degrees: its film's edge, a diagonal line 0.45 of the image long,
+    was kept (its outline has fewer points than pixels of length) and taken for the thumb; the
+    thumb was lost and no point was within 3 %."""
+    px, manual = _turned(real_data, "rsna", "1643.png", 45)
+    m = measure(Radiograph(px, None, None, {}))
+    thumb = m.landmarks_table("1643.png").query("finger == 'thumb' and landmark == 'IP'")
+    ip = manual.query("finger == 'thumb' and landmark == 'IP'")
+    assert (
+        len(thumb) == 1
+        and np.hypot(*(thumb[["x", "y"]].to_numpy() - ip[["x", "y"]].to_numpy())[0]) < 15
+    )
+    assert _share_within_3pct(m, manual, "1643.png") >= 0.4  # (9 of 19)
