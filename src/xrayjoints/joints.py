@@ -193,8 +193,9 @@ def _parabola_min(values: np.ndarray, s: np.ndarray, i: int) -> float:
     return float(s[i])
 
 
-#: The skin's step is the first rise along the profile at least this share as steep as the
-#: steepest one before the skeleton's tip (the bone's tuft, or the skin itself).
+#: Where the profile crosses the ground's level with no rise at least this share as steep as the
+#: steepest one before the skeleton's tip (the bone's tuft, or the skin itself), the skin is the
+#: first such rise further on.
 SKIN_STEP = 0.15
 
 
@@ -257,15 +258,16 @@ def locate_landmarks(
         # above the far end's level before the skin did. The skin is the first clear step
         # further on (not a wiggle just before a steeper rise)
         r, k = px(0.03), px(0.08)
-        ahead = ndi.maximum_filter1d(steep, size=k + 1, origin=-(k // 2), mode="nearest")
+        ahead = ndi.maximum_filter1d(steep, size=k + 1, origin=-((k + 1) // 2), mode="nearest")
         peak = (
             (ndi.maximum_filter1d(steep, size=2 * r + 1, mode="nearest") == steep)
             & (steep >= SKIN_STEP * float(steep.max()))
-            & (steep >= 0.5 * ahead)
+            & (steep >= 0.5 * ahead)  # (ahead: the steepest of the next 0.08 widths)
         )
         steps = np.flatnonzero(peak[a1:]) + a1
         if len(steps):
             i_skin = int(steps[0])
+    # the soft-tissue plateau just inside
     j0, j1 = min(n - 1, i_skin + px(0.05)), min(n - 1, i_skin + px(0.1))
     soft = float(np.median(v[j0 : j1 + 1]))
     if soft - bg < 3 * noise:
