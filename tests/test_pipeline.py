@@ -760,6 +760,8 @@ class TestJoints:
         The ground rises slowly towards the skin; it crosses the far end's level early,
         but the skin is the clear step further on.
         """
+        from scipy import ndimage as ndi
+
         n = 900
         s = np.arange(n, dtype=float)
         v = 0.1 + ramp * np.clip(s / 60.0, 0, 1)  # (the ramp: 0.06 over 60 px)
@@ -768,8 +770,6 @@ class TestJoints:
         v += np.where(s > 85, 0.0003 * (s - 85), 0)
         for d in (180, 450, 730):
             v -= 0.25 * np.exp(-0.5 * ((s - d) / 2.0) ** 2)
-        from scipy import ndimage as ndi
-
         prof = Profile(s, ndi.gaussian_filter1d(v, 1.5), np.column_stack([s, np.zeros(n)]))
         found = locate_landmarks(prof, "middle", 100.0, tip_index=70)
         assert found.positions["TIP"] == pytest.approx(60, abs=2)
