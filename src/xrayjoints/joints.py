@@ -253,7 +253,8 @@ def locate_landmarks(
     a0, a1 = max(0, i_skin - px(0.05)), min(n - 2, i_skin + px(0.1))
     i_skin = a0 + int(np.argmax(grad[a0 : a1 + 1]))
     steep = grad[: hi_tip + 1]
-    if grad[i_skin] < SKIN_STEP * float(steep.max()):
+    clear = SKIN_STEP * float(steep.max())
+    if grad[i_skin] < clear:
         # no step there: a slow ramp of the ground (a film darker towards its edge) crept
         # above the far end's level before the skin did. The skin is the first clear step
         # further on (not a wiggle just before a steeper rise)
@@ -261,7 +262,7 @@ def locate_landmarks(
         ahead = ndi.maximum_filter1d(steep, size=k + 1, origin=-((k + 1) // 2), mode="nearest")
         peak = (
             (ndi.maximum_filter1d(steep, size=2 * r + 1, mode="nearest") == steep)
-            & (steep >= SKIN_STEP * float(steep.max()))
+            & (steep >= clear)
             & (steep >= 0.5 * ahead)  # (ahead: the steepest of the next 0.08 widths)
         )
         steps = np.flatnonzero(peak[a1:]) + a1
