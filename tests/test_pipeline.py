@@ -913,7 +913,8 @@ class TestJoints:
                     continue
                 if signal[i] >= signal[i - 1] and signal[i] > signal[i + 1]:
                     if signal[i] > 2.5 * noise:
-                        prior = math.exp(-0.5 * ((s[i] - expected) / (0.15 * expected)) ** 2)
+                        spread = (0.08 if s[i] > expected else 0.15) * expected
+                        prior = math.exp(-0.5 * ((s[i] - expected) / spread) ** 2)
                         score = float(signal[i] / contrast) * prior
                         if score > best_score:
                             best, best_score, best_is_dip = i, score, is_dip
@@ -922,6 +923,19 @@ class TestJoints:
         else:
             at = _parabola_min(sm, s, best) if best_is_dip else float(s[best])
             assert got is not None and got[0] == pytest.approx(at, abs=1e-9)
+
+    def test_cmc_is_not_a_carpal_bones_far_edge(self):
+        """The index's base meets the trapezoid in a joint space (a dip) at the expected length;
+        the trapezoid ends 0.15 of that further on, in a fall twice as strong (DHA 3167, 3177,
+        3229: the CMC was put there, 12-18 % of the metacarpal's length too far)."""
+        j1, width = 400.0, 160.0
+        base = _mc_ratio("index") * j1
+        s = np.arange(0, 1.5 * base, 1.0)
+        v = 0.6 - 0.12 * np.exp(-0.5 * ((s - base) / 6.0) ** 2)
+        v = np.where(s > 1.15 * base, v - 0.3, v)
+        prof = Profile(s, v, np.column_stack([s, np.zeros(len(s))]))
+        at, _conf = locate_cmc(prof, "index", width, j1)
+        assert at == pytest.approx(base, abs=0.05 * width)
 
     def test_no_cmc_on_a_flat_profile(self):
         s = np.arange(0, 600, 1.0)
@@ -1787,6 +1801,9 @@ def test_real_images_reach_the_recorded_level(real_data):
     assert len(err) / n_manual >= 0.95
     assert (err.error_mm <= 2).sum() / n_manual >= 0.90  # (86 of 95 points)
     assert err.error_mm.median() <= 1.0  # (0.96: the middle of 95 points sits in a gap, 0.89-0.96)
+    # the CMC, rougher (the carpus overlaps the metacarpal's base): 18 of 25 within 4 mm
+    cmc, _ = landmark_errors(pd.concat(parts), manual[manual.landmark == "CMC"], spacing)
+    assert (cmc.error_mm <= 4).sum() / (manual.landmark == "CMC").sum() >= 0.7
 
 
 def test_real_rsna_reaches_the_recorded_level(real_data):

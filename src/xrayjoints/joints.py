@@ -917,6 +917,13 @@ def gap_centre(v: np.ndarray, offs: np.ndarray, level: float = 0.5) -> float | N
     return 0.5 * (a + b)
 
 
+#: Spread of the CMC's length prior (share of the expected metacarpal length) short of it ...
+CMC_SPREAD = 0.15
+#: ... and beyond it, narrower: there the carpal bones' own edges begin (the index's trapezoid
+#: ends about 1.15 expected lengths on, in a fall stronger than its base's joint space).
+CMC_SPREAD_BEYOND = 0.08
+
+
 def _mc_ratio(finger: str) -> float:
     """Metacarpal over proximal-phalanx length (adult means of anatomy.BONE_LENGTHS_MM)."""
     from .anatomy import BONE_LENGTHS_MM
@@ -934,8 +941,12 @@ def locate_cmc(
     proximal phalanx. Its base either meets a carpal bone in a joint space
     (a dip, often blurred by the overlapping carpus) or ends in soft tissue
     (a fall). Among both kinds of candidate the strongest near that expected
-    length is taken. This landmark is rougher than the others (see the
-    README's figures): its confidence is capped at 0.5.
+    length is taken, weighed by a prior about it that is narrower beyond it
+    (:data:`CMC_SPREAD_BEYOND`) than short of it (:data:`CMC_SPREAD`): only
+    the metacarpal's shaft lies short of its base, but beyond it lie the
+    carpal bones, whose far edges fall as steeply as a joint space dips.
+    This landmark is rougher than the others (see the README's figures): its
+    confidence is capped at 0.5.
 
     Parameters
     ----------
@@ -970,7 +981,8 @@ def locate_cmc(
     # candidates: local peaks of either signal near the expected length, above the noise
     inner = np.arange(1, n - 1)
     near = (0.6 * expected <= s[inner]) & (s[inner] <= 1.4 * expected)
-    prior = np.exp(-0.5 * ((s[inner] - expected) / (0.15 * expected)) ** 2)
+    spread = np.where(s[inner] > expected, CMC_SPREAD_BEYOND, CMC_SPREAD) * expected
+    prior = np.exp(-0.5 * ((s[inner] - expected) / spread) ** 2)
     # falls: the local slope times the dip window, a drop on the dips' scale
     for signal, is_dip in ((dips, True), (falls, False)):
         mid = signal[1:-1]
