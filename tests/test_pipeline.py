@@ -926,7 +926,7 @@ class TestJoints:
 
     def test_cmc_is_not_a_carpal_bones_far_edge(self):
         """The index's base meets the trapezoid in a joint space (a dip) at the expected length;
-        the trapezoid ends 0.15 of that further on, in a fall twice as strong (DHA 3167, 3177,
+        the trapezoid ends 0.15 of that further on, in a fall 2.5 times as strong (DHA 3167, 3177,
         3229: the CMC was put there, 12-18 % of the metacarpal's length too far)."""
         j1, width = 400.0, 160.0
         base = _mc_ratio("index") * j1
