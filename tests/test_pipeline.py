@@ -17,6 +17,7 @@ from xrayjoints.errors import NoHandFoundError
 from xrayjoints.hand import digit_mask, to_work
 from xrayjoints.io import Radiograph
 from xrayjoints.joints import (
+    JOINT_STATIONS,
     Profile,
     _mc_ratio,
     bone_centre,
@@ -1094,6 +1095,31 @@ class TestJoints:
         )
 
     @given(
+        st.floats(60, 120),  # the finger's width, px
+        st.floats(0.2, 0.5),  # the condyle's overhang to one side, in bone widths
+        st.floats(-0.1, 0.1),  # the axis off the bone's middle, in finger widths
+    )
+    @settings(max_examples=25, deadline=None)
+    def test_joint_centred_on_the_shafts_not_a_lopsided_condyle(self, width, overhang, off):
+        """A joint whose head flares out to one side only (a condyle, an osteophyte): the
+        profiles right beside the gap see the flare and put the middle off the shafts' line;
+        those of :data:`JOINT_STATIONS`, on the shafts' ends, do not."""
+        img, c = self._finger(width, 0.4, 2.0)
+        bone = 0.4 * width
+        x, y = np.arange(img.shape[1]), np.arange(img.shape[0])[:, None]
+        near = np.abs(y - 150.0) <= 0.12 * width  # the head and the base beside the gap
+        side = (x > c + bone / 2) & (x <= c + bone / 2 + overhang * bone)
+        img = np.where(near & side, img.max(), img).astype(np.float32)
+        img[np.abs(y[:, 0] - 150.0) <= 0.02 * width] = 0.1  # the joint space
+        pts = np.column_stack([np.arange(20.0, 280.0), np.full(260, c + off * width)])
+        prof = sample_profile(img, pts, band=0.1 * width, step=1.0)
+        at = 130.0  # (arc length of row 150)
+        _, col = centre_on_bone(img, prof, at, width, inside_skin=True, stations=JOINT_STATIONS)
+        assert col == pytest.approx(c, abs=1.0)
+        _, near_col = centre_on_bone(img, prof, at, width, inside_skin=True)
+        assert near_col - c > 0.3 * overhang * bone  # (the flare's pull, for the record)
+
+    @given(
         st.floats(-6, 6),  # the digit's middle off the profile's
         st.floats(6, 12),  # its half width
         st.floats(0.35, 0.8),  # the soft tissue's level over the bone's (above SKIN_LEVEL)
@@ -1120,6 +1146,21 @@ class TestMeasure:
         assert err.error_mm.median() < 1.0
         assert (err.error_mm <= 2.0).mean() >= 0.85
         assert measured.side == "left"
+
+    def test_joints_on_the_bones_middle_on_a_phantom(self, measured, phantom):
+        """The joints' precision on a clean phantom: a tenth of a millimetre. (0.29 mm when the
+        MCP was moved across onto the middle that profiles in the palm gave, and the PIP and
+        DIP onto that of profiles on their condyles.)"""
+        err, _ = _errors_mm(measured, phantom)
+        joints = err[err.landmark.isin(["MCP", "PIP", "DIP", "IP"])]
+        assert joints.error_mm.median() < 0.15  # (0.08)
+        mcp = {(lm.finger): lm for lm in measured.landmarks if lm.name == "MCP"}
+        for finger, axis in measured.axes.items():  # the MCP stays on the tracked axis
+            if finger in mcp:
+                a, b = axis.points[:-1], axis.points[1:]
+                q = np.array([mcp[finger].y, mcp[finger].x])
+                f = np.clip(np.einsum("ij,ij->i", q - a, b - a) / ((b - a) ** 2).sum(1), 0, 1)
+                assert np.hypot(*(a + f[:, None] * (b - a) - q).T).min() < 0.5
 
     def test_cmc_found_on_a_phantom(self, measured, phantom):
         err, _ = _errors_mm(measured, phantom)
@@ -1799,8 +1840,9 @@ def test_real_images_reach_the_recorded_level(real_data):
     err, presence = landmark_errors(pd.concat(parts), manual[manual.landmark != "CMC"], spacing)
     n_manual = presence.in_manual.sum()
     assert len(err) / n_manual >= 0.95
-    assert (err.error_mm <= 2).sum() / n_manual >= 0.90  # (86 of 95 points)
-    assert err.error_mm.median() <= 1.0  # (0.96: the middle of 95 points sits in a gap, 0.89-0.96)
+    assert (err.error_mm <= 2).sum() / n_manual >= 0.91  # (87 of 95 points; 86 before the
+    # joints were centred on the shafts' ends and the MCP kept on the axis)
+    assert err.error_mm.median() <= 0.9  # (0.86, in a gap 0.81-0.89; 0.96 before)
     # the CMC, rougher (the carpus overlaps the metacarpal's base): 18 of 25 within 4 mm
     cmc, _ = landmark_errors(pd.concat(parts), manual[manual.landmark == "CMC"], spacing)
     assert (cmc.error_mm <= 4).sum() / (manual.landmark == "CMC").sum() >= 0.7
@@ -1820,7 +1862,8 @@ def test_real_rsna_reaches_the_recorded_level(real_data):
     pct = 100 * err.error_px / err.set_index(["image", "finger"]).index.map(length).to_numpy()
     n_manual = presence.in_manual.sum()
     assert len(err) / n_manual >= 0.98
-    assert (pct <= 3).sum() / n_manual >= 0.715
+    assert (pct <= 3).sum() / n_manual >= 0.735  # (254 of 342; 250 before the joints were
+    # centred on the shafts' ends)
     assert pct.mean() <= 2.8  # (2.5: few gross errors; 3.3 with skin widths as wide as a neighbour)
 
 
@@ -1869,14 +1912,16 @@ def test_real_film_turned_30_degrees_keeps_its_fingers(real_data, monkeypatch, r
 @pytest.mark.parametrize("rule", [True, False])
 def test_real_film_turned_60_degrees_two_against_two(real_data, monkeypatch, rule):
     """RSNA 1555 turned by 60 degrees: the middle's and little's DIPs were missed, and the
-    index's and ring's joints chosen again to their wrong length (3 of 19 within 3 %)."""
+    index's and ring's joints chosen again to their wrong length (3 of 19 within 3 %). With the
+    rule 11 of 19 are (12 before the joints were centred on the shafts' ends: the little's PIP,
+    2.5 % off, went to 4.9 %)."""
     import xrayjoints.measure as M
 
     px, manual = _turned(real_data, "rsna", "1555.png", 60)
     if not rule:
         monkeypatch.setattr(M, "_THUMB_BONES", np.inf)  # (no thumb to decide)
     m = measure(Radiograph(px, None, None, {}))
-    assert (_share_within_3pct(m, manual, "1555.png") >= 0.6) == rule  # (12 of 19)
+    assert (_share_within_3pct(m, manual, "1555.png") >= 0.55) == rule  # (11 of 19)
 
 
 def test_real_film_turned_45_degrees_loses_its_edge(real_data):

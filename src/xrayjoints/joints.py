@@ -676,6 +676,12 @@ def _centre_across(
     return bone_centre(prof, offs, width)
 
 
+#: Where a finger's PIP or DIP is centred across (:func:`centre_on_bone`), in digit widths from
+#: the joint: on the ends of the two shafts beside it. At the joint itself the head's condyles and
+#: the flared base give uneven edges, which put the middle up to a pixel or two to one side.
+JOINT_STATIONS = (-0.25, -0.15, 0.15, 0.25)
+
+
 def centre_on_bone(
     pixels: npt.NDArray[np.floating],
     profile: Profile,
@@ -683,18 +689,26 @@ def centre_on_bone(
     width: float,
     *,
     inside_skin: bool = False,
+    stations: tuple[float, ...] = (-0.08, 0.08),
 ) -> np.ndarray:
     """Move a point of the axis across it to the middle of the bone.
 
     The axis follows the bones only approximately; at a joint the landmark
     belongs midway between the bone's two cortical edges. Profiles across
-    the axis just distal and proximal to `s_at` give each edge as the
-    strongest rise and fall; their mean midpoint is the bone's centre.
+    the axis at `stations` (in digit widths along it, distal negative) give
+    each edge as the strongest rise and fall; the median of their midpoints
+    is the bone's centre.
 
     With `inside_skin`, edges outside the skin's (:func:`skin_edges`) do not
     count: for a joint of a free finger, whose skin lies close beside the
     bone. (Not for a point in the palm, where the "ground" beside a bone is the
     soft tissue between two metacarpals.)
+
+    Parameters
+    ----------
+    stations : tuple of float, optional
+        Where the profiles lie, in digit widths from `s_at`. Default: just beside it
+        (for a TUFT or a CMC); a finger's joint uses :data:`JOINT_STATIONS`.
 
     Returns
     -------
@@ -707,13 +721,13 @@ def centre_on_bone(
     t = t / (np.linalg.norm(t) + 1e-12)
     normal = np.array([-t[1], t[0]])
     centres = []
-    for ds in (-0.08 * width, 0.08 * width):
-        c = _centre_across(pixels, p + ds * t, normal, width, inside_skin)
+    for ds in stations:
+        c = _centre_across(pixels, p + ds * width * t, normal, width, inside_skin)
         if c is not None:
             centres.append(c)
     if not centres:
         return p
-    off = float(np.clip(np.mean(centres), -0.25 * width, 0.25 * width))
+    off = float(np.clip(np.median(centres), -0.25 * width, 0.25 * width))
     return p + off * normal
 
 

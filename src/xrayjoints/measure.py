@@ -31,6 +31,7 @@ from .errors import NoHandFoundError
 from .hand import HandMask, digit_mask
 from .io import Radiograph
 from .joints import (
+    JOINT_STATIONS,
     Profile,
     _mc_ratio,
     centre_on_bone,
@@ -589,7 +590,7 @@ def _measure_once(
         result.issues += status[finger] + doubts.get(finger, [])
     cmc_jobs = {}
     for finger, (profile, positions) in along.items():
-        job = _cmc_start(profile, positions, marks[finger], finger, widths[finger])
+        job = _cmc_start(pixels, profile, positions, marks[finger], finger, widths[finger])
         if job is not None:
             cmc_jobs[finger] = job
     # the metacarpals followed from the MCPs for their bases (CMC)
@@ -794,9 +795,18 @@ def _measure_digit(
             )
             continue
         at = found.positions[name]
-        if name in JOINTS[finger]:
-            # (the skin lies close beside a finger's bones; not so at the MCP, in the palm)
-            centred = centre_on_bone(pixels, profile, at, width, inside_skin=name != "MCP")
+        if name == "MCP":
+            # in the palm a profile across the joint meets the next metacarpal heads and the
+            # sesamoids; the tracked axis is centred on the bone already (at every step of
+            # the tracker), so the MCP stays on it and only moves along it to its gap
+            r, col = refine_along(pixels, profile.point_at(at), profile.tangent_at(at), width)
+        elif name in JOINTS[finger]:
+            # (the thumb, seen obliquely, keeps the profiles beside its IP: further out its
+            # phalanges' outlines are lopsided; the skin lies close beside a finger's bones)
+            stations = (-0.08, 0.08) if finger == "thumb" else JOINT_STATIONS
+            centred = centre_on_bone(
+                pixels, profile, at, width, inside_skin=True, stations=stations
+            )
             r, col = refine_along(pixels, centred, profile.tangent_at(at), width)
         elif name == "TUFT":  # the bone's tip, on the bone's own midline
             r, col = centre_on_bone(pixels, profile, at, width)
@@ -827,22 +837,28 @@ def _measure_digit(
 
 
 def _cmc_start(
+    pixels: np.ndarray,
     profile: Profile,
     positions: dict[str, float],
     landmarks: list[Landmark],
     finger: str,
     width: float,
 ) -> tuple[TrackStart, float] | None:
-    """Where the metacarpal is followed from (the MCP) for its base, and the digit's J1."""
+    """Where the metacarpal is followed from for its base, and the digit's J1.
+
+    The track starts at the MCP's gap, moved across onto the middle of the bone there (the
+    tracker's first steps need to be on the bone; the MCP landmark itself stays on the axis).
+    """
     nxt = "IP" if finger == "thumb" else "PIP"
-    mcp = next((lm for lm in landmarks if lm.name == "MCP"), None)
-    if mcp is None or nxt not in positions or "MCP" not in positions:
+    if not any(lm.name == "MCP" for lm in landmarks) or nxt not in positions:
         return None
-    j1 = positions["MCP"] - positions[nxt]
+    at = positions["MCP"]
+    j1 = at - positions[nxt]
     if j1 <= 0:
         return None
-    start = np.array([mcp.y, mcp.x])
-    direction = profile.tangent_at(positions["MCP"])
+    centred = centre_on_bone(pixels, profile, at, width)
+    start = refine_along(pixels, centred, profile.tangent_at(at), width)
+    direction = profile.tangent_at(at)
     return TrackStart(start, direction, width, length=1.6 * _mc_ratio(finger) * j1), j1
 
 
