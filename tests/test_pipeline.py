@@ -1095,6 +1095,22 @@ class TestJoints:
         )
 
     @given(
+        st.lists(st.tuples(st.floats(20, 280), st.floats(0, 399)), min_size=1, max_size=6),
+        st.booleans(),
+    )
+    @settings(max_examples=30, deadline=None)
+    def test_centres_across_in_one_call_as_one_by_one(self, points, inside_skin):
+        """The profiles of several points are sampled together; each point's offset is what
+        it gets alone (None beside the finger, where no bone is seen)."""
+        from xrayjoints.joints import _centres_across
+
+        img, _ = self._finger(80.0, 0.4, 2.0)
+        normal = np.array([0.0, 1.0])
+        together = _centres_across(img, np.array(points), normal, 80.0, inside_skin)
+        alone = [_centres_across(img, np.array([q]), normal, 80.0, inside_skin)[0] for q in points]
+        assert together == alone
+
+    @given(
         st.floats(60, 120),  # the finger's width, px
         st.floats(0.2, 0.5),  # the condyle's overhang to one side, in bone widths
         st.floats(-0.1, 0.1),  # the axis off the bone's middle, in finger widths

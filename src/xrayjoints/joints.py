@@ -642,38 +642,57 @@ def skin_edges(v: np.ndarray, offs: np.ndarray) -> tuple[float | None, float | N
     return out[0], out[1]
 
 
-def _centre_across(
+def _centres_across(
     pixels: npt.NDArray[np.floating],
-    point: np.ndarray,
+    points: np.ndarray,
     normal: np.ndarray,
     width: float,
     inside_skin: bool = False,
-) -> float | None:
-    """Offset along `normal` of the bone's middle on a profile across `point` (or None).
+) -> list[float | None]:
+    """Offset along `normal` of the bone's middle on a profile across each of `points`.
 
-    With `inside_skin`, only edges :data:`SKIN_MARGIN` inside the skin's edges
-    (:func:`skin_edges` on a profile 2.5 widths long) count: where the axis runs
-    to one side of the bone, the skin's edge enters the search window, and
-    the step from the ground to soft tissue, sharper than a child's cortex,
-    would otherwise pass for the bone's edge. The window is then
-    :data:`SKIN_BONE_SEARCH` rather than :data:`BONE_SEARCH` widths each way.
+    None where a profile shows no bone. With `inside_skin`, only edges
+    :data:`SKIN_MARGIN` inside the skin's edges (:func:`skin_edges` on a
+    profile 2.5 widths long) count: where the axis runs to one side of the
+    bone, the skin's edge enters the search window, and the step from the
+    ground to soft tissue, sharper than a child's cortex, would otherwise pass
+    for the bone's edge. The window is then :data:`SKIN_BONE_SEARCH` rather
+    than :data:`BONE_SEARCH` widths each way. (The profiles of all the points
+    are sampled in one call each: the centring runs at every landmark.)
     """
+    points = np.asarray(points, float).reshape(-1, 2)
+    k = len(points)
     if not inside_skin:
-        offs = np.linspace(-BONE_SEARCH * width, BONE_SEARCH * width, 61)
+        grid = np.linspace(-BONE_SEARCH * width, BONE_SEARCH * width, 61)
+        windows = [grid] * k
     else:  # (a wider window: the skin's edges bound it)
-        offs = np.linspace(-SKIN_BONE_SEARCH * width, SKIN_BONE_SEARCH * width, 75)
+        grid = np.linspace(-SKIN_BONE_SEARCH * width, SKIN_BONE_SEARCH * width, 75)
         wide, sigma = skin_grid(width)
-        rows, cols = point[0] + wide * normal[0], point[1] + wide * normal[1]
-        v = ndi.map_coordinates(pixels, [rows, cols], order=1, mode="nearest")
-        left, right = skin_edges(ndi.gaussian_filter1d(v, sigma), wide)
-        lo = -math.inf if left is None else left + SKIN_MARGIN * width
-        hi = math.inf if right is None else right - SKIN_MARGIN * width
-        offs = offs[(offs > lo) & (offs < hi)]
-        if len(offs) < 9:
-            return None
-    rows, cols = point[0] + offs * normal[0], point[1] + offs * normal[1]
-    prof = ndi.map_coordinates(pixels, [rows, cols], order=1, mode="nearest")
-    return bone_centre(prof, offs, width)
+        rows = points[:, :1] + wide[None, :] * normal[0]
+        cols = points[:, 1:] + wide[None, :] * normal[1]
+        v = ndi.map_coordinates(pixels, [rows.ravel(), cols.ravel()], order=1, mode="nearest")
+        smooth = ndi.gaussian_filter1d(v.reshape(k, -1), sigma, axis=1)
+        windows = []
+        for row in smooth:
+            left, right = skin_edges(row, wide)
+            lo = -math.inf if left is None else left + SKIN_MARGIN * width
+            hi = math.inf if right is None else right - SKIN_MARGIN * width
+            windows.append(grid[(grid > lo) & (grid < hi)])
+    offs = np.concatenate(windows)
+    at = np.repeat(np.arange(k), [len(w) for w in windows])
+    prof = ndi.map_coordinates(
+        pixels,
+        [points[at, 0] + offs * normal[0], points[at, 1] + offs * normal[1]],
+        order=1,
+        mode="nearest",
+    )
+    out: list[float | None] = []
+    start = 0
+    for w in windows:
+        stop = start + len(w)
+        out.append(bone_centre(prof[start:stop], w, width) if len(w) >= 9 else None)
+        start = stop
+    return out
 
 
 #: Where a finger's PIP or DIP is centred across (:func:`centre_on_bone`), in digit widths from
@@ -720,11 +739,8 @@ def centre_on_bone(
     t = profile.points[min(i + 1, len(profile.s) - 1)] - profile.points[max(i - 1, 0)]
     t = t / (np.linalg.norm(t) + 1e-12)
     normal = np.array([-t[1], t[0]])
-    centres = []
-    for ds in stations:
-        c = _centre_across(pixels, p + ds * width * t, normal, width, inside_skin)
-        if c is not None:
-            centres.append(c)
+    at = p[None, :] + np.asarray(stations, float)[:, None] * width * t[None, :]
+    centres = [c for c in _centres_across(pixels, at, normal, width, inside_skin) if c is not None]
     if not centres:
         return p
     off = float(np.clip(np.median(centres), -0.25 * width, 0.25 * width))
@@ -751,12 +767,10 @@ def _bone_line(
     than five profiles show the bone's edges.
     """
     normal = np.array([-t[1], t[0]])
-    at, centre = [], []
-    for f in np.linspace(0.3, 0.75, 7):
-        c = _centre_across(pixels, origin + f * length * t, normal, width)
-        if c is not None:
-            at.append(f * length)
-            centre.append(c)
+    fs = np.linspace(0.3, 0.75, 7)
+    found = _centres_across(pixels, [origin + f * length * t for f in fs], normal, width)
+    at = [f * length for f, c in zip(fs, found, strict=True) if c is not None]
+    centre = [c for c in found if c is not None]
     if len(at) < 5:
         return None
     x, y = np.asarray(at), np.asarray(centre)
