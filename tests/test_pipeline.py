@@ -819,6 +819,26 @@ class TestJoints:
         found = locate_landmarks(prof, "middle", 100.0, tip_index=70)
         assert found.positions["PIP"] == pytest.approx(450, abs=1.5)
 
+    @pytest.mark.parametrize("seed", [0, 1, 2])
+    def test_a_partner_within_the_noise_does_not_move_a_joint(self, seed, monkeypatch):
+        """A broad dip 0.24 widths proximal to the PIP, a quarter as strong but under four
+        times the profile's noise (DHA 3229's index PIP: a texture dip): no physis pair. The
+        same dip a little deeper, clear of the noise, is the joint behind a physis."""
+        import xrayjoints.joints as J
+
+        def noisy(depth):
+            prof = self._shaped([(180, 2, 0.25), (450, 2, 0.05), (474, 4, depth), (730, 2, 0.25)])
+            rng = np.random.default_rng(seed)
+            return Profile(prof.s, prof.values + rng.normal(0, 0.003, len(prof.s)), prof.points)
+
+        faint, clear = noisy(0.02), noisy(0.028)
+        assert locate_landmarks(faint, "middle", 100.0, tip_index=70).positions[
+            "PIP"
+        ] == pytest.approx(450, abs=1.5)
+        assert locate_landmarks(clear, "middle", 100.0, tip_index=70).positions["PIP"] > 468
+        monkeypatch.setattr(J, "PAIR_NOISE", 0.0)  # (without the rule the faint one moves it)
+        assert locate_landmarks(faint, "middle", 100.0, tip_index=70).positions["PIP"] > 468
+
     def test_thin_shallow_dip_behind_a_broad_joint_is_not_taken(self):
         # the same strength ratio, but the proximal dip is the thinner one: texture, not a joint
         prof = self._shaped([(180, 2, 0.25), (450, 3.5, 0.25), (478, 1.0, 0.08), (730, 2, 0.25)])
@@ -1110,16 +1130,9 @@ class TestJoints:
         alone = [_centres_across(img, np.array([q]), normal, 80.0, inside_skin)[0] for q in points]
         assert together == alone
 
-    @given(
-        st.floats(60, 120),  # the finger's width, px
-        st.floats(0.2, 0.5),  # the condyle's overhang to one side, in bone widths
-        st.floats(-0.1, 0.1),  # the axis off the bone's middle, in finger widths
-    )
-    @settings(max_examples=25, deadline=None)
-    def test_joint_centred_on_the_shafts_not_a_lopsided_condyle(self, width, overhang, off):
-        """A joint whose head flares out to one side only (a condyle, an osteophyte): the
-        profiles right beside the gap see the flare and put the middle off the shafts' line;
-        those of :data:`JOINT_STATIONS`, on the shafts' ends, do not."""
+    def _lopsided(self, width: float, overhang: float, off: float):
+        """A finger whose joint's head and base flare out to one side only (by `overhang`
+        bone widths), its axis `off` widths beside the bone's middle."""
         img, c = self._finger(width, 0.4, 2.0)
         bone = 0.4 * width
         x, y = np.arange(img.shape[1]), np.arange(img.shape[0])[:, None]
@@ -1128,12 +1141,28 @@ class TestJoints:
         img = np.where(near & side, img.max(), img).astype(np.float32)
         img[np.abs(y[:, 0] - 150.0) <= 0.02 * width] = 0.1  # the joint space
         pts = np.column_stack([np.arange(20.0, 280.0), np.full(260, c + off * width)])
-        prof = sample_profile(img, pts, band=0.1 * width, step=1.0)
-        at = 130.0  # (arc length of row 150)
-        _, col = centre_on_bone(img, prof, at, width, inside_skin=True, stations=JOINT_STATIONS)
+        return img, c, sample_profile(img, pts, band=0.1 * width, step=1.0)
+
+    @given(
+        st.floats(60, 120),  # the finger's width, px
+        st.floats(0.2, 0.5),  # the condyle's overhang to one side, in bone widths
+        st.floats(-0.1, 0.1),  # the axis off the bone's middle, in finger widths
+    )
+    @settings(max_examples=25, deadline=None)
+    def test_joint_centred_on_the_shafts_not_a_lopsided_condyle(self, width, overhang, off):
+        """A joint whose head flares out to one side only (a condyle, an osteophyte): the
+        profiles of :data:`JOINT_STATIONS`, on the shafts' ends, give the shafts' middle."""
+        img, c, prof = self._lopsided(width, overhang, off)
+        # (arc length 130: row 150, the joint)
+        _, col = centre_on_bone(img, prof, 130.0, width, inside_skin=True, stations=JOINT_STATIONS)
         assert col == pytest.approx(c, abs=1.0)
-        _, near_col = centre_on_bone(img, prof, at, width, inside_skin=True)
-        assert near_col - c > 0.3 * overhang * bone  # (the flare's pull, for the record)
+
+    def test_profiles_beside_a_lopsided_condyle_see_its_flare(self):
+        """Why: the two profiles right beside the gap (the default, for a TUFT) put the middle
+        a quarter of the flare off to its side."""
+        img, c, prof = self._lopsided(80.0, 0.4, 0.0)
+        _, near_col = centre_on_bone(img, prof, 130.0, 80.0, inside_skin=True)
+        assert near_col - c > 0.25 * 0.4 * 0.4 * 80.0
 
     @given(
         st.floats(-6, 6),  # the digit's middle off the profile's
@@ -1856,8 +1885,9 @@ def test_real_images_reach_the_recorded_level(real_data):
     err, presence = landmark_errors(pd.concat(parts), manual[manual.landmark != "CMC"], spacing)
     n_manual = presence.in_manual.sum()
     assert len(err) / n_manual >= 0.95
-    assert (err.error_mm <= 2).sum() / n_manual >= 0.91  # (87 of 95 points; 86 before the
-    # joints were centred on the shafts' ends and the MCP kept on the axis)
+    assert (err.error_mm <= 2).sum() / n_manual >= 0.93  # (89 of 95 points; 86 before the
+    # joints were centred on the shafts' ends and the MCP kept on the axis, 87 before a physis'
+    # partner had to stand out of the noise)
     assert err.error_mm.median() <= 0.9  # (0.86, in a gap 0.81-0.89; 0.96 before)
     # the CMC, rougher (the carpus overlaps the metacarpal's base): 18 of 25 within 4 mm
     cmc, _ = landmark_errors(pd.concat(parts), manual[manual.landmark == "CMC"], spacing)

@@ -329,7 +329,9 @@ def locate_landmarks(
         out.warnings.append(("joints-not-found", f"no plausible joint spacing on the {finger}"))
         return out
     picked = list(best)
-    picked = _resolve_growth_plates(picked, cand, strength, _breadth(dips, cand), s, width, finger)
+    picked = _resolve_growth_plates(
+        picked, cand, strength, _breadth(dips, cand), s, width, finger, PAIR_NOISE * noise / scale
+    )
     names = list(joints)
     seg = np.diff([s_tip, *[s[i] for i in picked]])
     rel = seg[::-1] / seg.sum()
@@ -436,6 +438,9 @@ PAIR_RATIO = 0.4
 #: ... or, proximal to a chosen dip and broader than it, at least this strong: a joint space is
 #: broad and can be shallower than the thin dark line of the physis distal to it.
 PAIR_RATIO_BROAD = 0.25
+#: ... and never weaker than this many times the profile's noise: a dip that barely stands out
+#: of the noise is no evidence of a physis (a texture dip of a faint film, the noise itself).
+PAIR_NOISE = 4.0
 
 
 def _breadth(dips: np.ndarray, cand: list[int]) -> dict[int, float]:
@@ -461,6 +466,7 @@ def _resolve_growth_plates(
     s: np.ndarray,
     width: float,
     finger: str,
+    least: float = 0.0,
 ) -> list[int]:
     """Move a joint chosen on a growth plate to the joint next to it.
 
@@ -470,7 +476,9 @@ def _resolve_growth_plates(
     may be three dips (physis of the metacarpal head, joint, physis of the
     proximal phalanx): the joint is the middle one. A partner is at least
     :data:`PAIR_RATIO` as strong as the chosen dip, or, proximal to it and
-    broader (`breadth`, from :func:`_breadth`), :data:`PAIR_RATIO_BROAD`.
+    broader (`breadth`, from :func:`_breadth`), :data:`PAIR_RATIO_BROAD`; a
+    joint moves only to a dip at least `least` strong (in `strength`'s units:
+    :data:`PAIR_NOISE` times the profile's noise).
     """
     out = list(picked)
     near_lo, near_hi = 0.08 * width, 0.4 * width
@@ -479,6 +487,7 @@ def _resolve_growth_plates(
             c
             for c in cand
             if near_lo <= s[c] - s[i] <= near_hi
+            and strength[c] >= least
             and (
                 strength[c] >= PAIR_RATIO * strength[i]
                 or (strength[c] >= PAIR_RATIO_BROAD * strength[i] and breadth[c] > breadth[i])
