@@ -708,6 +708,8 @@ def _centres_across(
 #: the joint: on the ends of the two shafts beside it. At the joint itself the head's condyles and
 #: the flared base give uneven edges, which put the middle up to a pixel or two to one side.
 JOINT_STATIONS = (-0.25, -0.15, 0.15, 0.25)
+#: ... and the default: two profiles just beside the point (a TUFT, a CMC, the thumb's IP).
+NEAR_STATIONS = (-0.08, 0.08)
 
 
 def centre_on_bone(
@@ -717,7 +719,7 @@ def centre_on_bone(
     width: float,
     *,
     inside_skin: bool = False,
-    stations: tuple[float, ...] = (-0.08, 0.08),
+    stations: tuple[float, ...] = NEAR_STATIONS,
 ) -> np.ndarray:
     """Move a point of the axis across it to the middle of the bone.
 
@@ -735,8 +737,8 @@ def centre_on_bone(
     Parameters
     ----------
     stations : tuple of float, optional
-        Where the profiles lie, in digit widths from `s_at`. Default: just beside it
-        (for a TUFT or a CMC); a finger's joint uses :data:`JOINT_STATIONS`.
+        Where the profiles lie, in digit widths from `s_at`. Default
+        :data:`NEAR_STATIONS`; a finger's joint uses :data:`JOINT_STATIONS`.
 
     Returns
     -------

@@ -32,6 +32,7 @@ from .hand import HandMask, digit_mask
 from .io import Radiograph
 from .joints import (
     JOINT_STATIONS,
+    NEAR_STATIONS,
     Profile,
     _mc_ratio,
     centre_on_bone,
@@ -803,7 +804,7 @@ def _measure_digit(
         elif name in JOINTS[finger]:
             # (the thumb, seen obliquely, keeps the profiles beside its IP: further out its
             # phalanges' outlines are lopsided; the skin lies close beside a finger's bones)
-            stations = (-0.08, 0.08) if finger == "thumb" else JOINT_STATIONS
+            stations = NEAR_STATIONS if finger == "thumb" else JOINT_STATIONS
             centred = centre_on_bone(
                 pixels, profile, at, width, inside_skin=True, stations=stations
             )
