@@ -31,6 +31,7 @@ import numpy.typing as npt
 from scipy import ndimage as ndi
 
 from .anatomy import JOINTS
+from .hand import _median
 
 __all__ = ["DigitLandmarks", "Profile", "locate_landmarks", "sample_profile"]
 
@@ -754,7 +755,7 @@ def centre_on_bone(
     centres = [c for c in _centres_across(pixels, at, normal, width, inside_skin) if c is not None]
     if not centres:
         return p
-    off = float(np.clip(np.median(centres), -0.25 * width, 0.25 * width))
+    off = float(np.clip(_median(np.asarray(centres)), -0.25 * width, 0.25 * width))
     return p + off * normal
 
 
