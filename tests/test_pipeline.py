@@ -696,22 +696,11 @@ class TestAxes:
         """The tip finder's branch kinds are summarize's branch_type column, pruned or not."""
         import warnings
 
-        import cv2
         from skan import Skeleton, summarize
-        from skimage.morphology import skeletonize
 
         from xrayjoints.axes import branch_types
 
-        rng = np.random.default_rng(seed)
-        img = np.zeros((120, 120), np.uint8)
-        for _ in range(rng.integers(1, 6)):  # strokes: tips, junctions, sometimes loops
-            a, b = rng.integers(5, 115, 2), rng.integers(5, 115, 2)
-            cv2.line(
-                img, (int(a[0]), int(a[1])), (int(b[0]), int(b[1])), 1, int(rng.integers(3, 9))
-            )
-        if rng.random() < 0.3:
-            cv2.circle(img, (60, 60), int(rng.integers(10, 40)), 1, 4)
-        skel = skeletonize(img.astype(bool))
+        skel = self._strokes(seed)
         if skel.sum() < 3:
             return
         with warnings.catch_warnings():
@@ -719,6 +708,79 @@ class TestAxes:
             sk = Skeleton(skel)
             table = summarize(sk, separator="_")
         np.testing.assert_array_equal(branch_types(sk), table.branch_type.to_numpy())
+
+    @staticmethod
+    def _strokes(seed: int, size: int = 140) -> np.ndarray:
+        """A random skeleton: strokes of any width (tips, junctions), sometimes a loop."""
+        import cv2
+        from skimage.morphology import skeletonize
+
+        rng = np.random.default_rng(seed)
+        img = np.zeros((size, size), np.uint8)
+        for _ in range(rng.integers(1, 8)):
+            a, b = rng.integers(5, size - 5, 2), rng.integers(5, size - 5, 2)
+            width = int(rng.integers(2, 12))
+            cv2.line(img, (int(a[0]), int(a[1])), (int(b[0]), int(b[1])), 1, width)
+        if rng.random() < 0.4:
+            cv2.circle(img, (size // 2, size // 2), int(rng.integers(10, 60)), 1, 4)
+        return skeletonize(img.astype(bool))
+
+    @staticmethod
+    def _same_graph(ours, skans) -> None:
+        """A PathGraph of ours equals a skan Skeleton: graph, paths, degrees, lengths, points."""
+        assert ours.n_paths == skans.n_paths
+        for a, b in ((ours.adj, skans.graph), (ours.paths, skans.paths)):
+            np.testing.assert_array_equal(a.indptr, b.indptr)
+            np.testing.assert_array_equal(a.indices, b.indices)
+            np.testing.assert_array_equal(a.data, b.data)
+        np.testing.assert_array_equal(ours.degrees, skans.degrees)
+        np.testing.assert_array_equal(ours.node_coordinates, skans.coordinates)
+        np.testing.assert_array_equal(ours.distances, skans.path_lengths())
+
+    @given(st.integers(0, 2**32 - 1))
+    @settings(max_examples=40, deadline=None)
+    def test_skeleton_graph_is_skans(self, seed):
+        """skeleton_graph is skan's Skeleton, pruned or not (pruned_image is prune_paths')."""
+        import warnings
+
+        from skan import Skeleton
+
+        from xrayjoints.axes import branch_types, pruned_image, skeleton_graph
+
+        skel = self._strokes(seed)
+        if skel.sum() < 3:
+            return
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # skan's numba deprecations
+            skans, ours = Skeleton(skel), skeleton_graph(skel)
+            self._same_graph(ours, skans)
+            spurs = np.flatnonzero(branch_types(skans) == 1)[:3]
+            if 0 < len(spurs) < skans.n_paths:
+                self._same_graph(
+                    skeleton_graph(pruned_image(ours, skel, spurs)), skans.prune_paths(spurs)
+                )
+
+    def test_skeleton_graph_of_a_hand_is_skans(self):
+        """The same on a phantom hand's skeleton, its spurs pruned as find_tips prunes them."""
+        import warnings
+
+        from skan import Skeleton
+        from skimage.morphology import skeletonize
+
+        from xrayjoints.axes import branch_types, pruned_image, skeleton_graph
+
+        skel = skeletonize(
+            digit_mask(make_phantom(7, preset="hard", spacing_mm=SPACING).pixels).mask
+        )
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            skans, ours = Skeleton(skel), skeleton_graph(skel)
+            self._same_graph(ours, skans)
+            spurs = np.flatnonzero((branch_types(ours) == 1) & (ours.distances < 12))
+            assert 0 < len(spurs) < ours.n_paths
+            self._same_graph(
+                skeleton_graph(pruned_image(ours, skel, spurs)), skans.prune_paths(spurs)
+            )
 
     def test_skeleton_of_the_masks_box_is_the_whole_images(self):
         """find_tips skeletonises the mask's bounding box: the same skeleton as the image's."""

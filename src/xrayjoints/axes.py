@@ -37,6 +37,7 @@ from .joints import BONE_SEARCH, _edge_pairs, bone_centre_kernel, skin_edges, sk
 
 if TYPE_CHECKING:
     from skan import Skeleton
+    from skan.csr import PathGraph
 
 __all__ = [
     "DigitAxis",
@@ -131,7 +132,6 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
     list of TipCandidate
         Sorted by decreasing score.
     """
-    from skan import Skeleton
     from skimage.morphology import skeletonize
 
     mask = hm.mask
@@ -148,12 +148,12 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
         return []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # skan/numba deprecation chatter
-        sk = Skeleton(skel)
+        sk = skeleton_graph(skel)
         kinds = branch_types(sk)
         # prune short spurs (bumps of the outline) once, then rebuild
-        spur = (kinds == 1) & (sk.path_lengths() < 2.0 * np.median(dist[box][skel]) + 2)
+        spur = (kinds == 1) & (sk.distances < 2.0 * np.median(dist[box][skel]) + 2)
         if spur.any() and (~spur).any():
-            sk = sk.prune_paths(np.flatnonzero(spur))
+            sk = skeleton_graph(pruned_image(sk, skel, np.flatnonzero(spur)))
             kinds = branch_types(sk)
     degrees = sk.degrees
     work = cv2.GaussianBlur(hm.work, (0, 0), 2.0)
@@ -167,10 +167,10 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
     )
     cands: list[TipCandidate] = []
     for i, kind in enumerate(kinds):
-        path = sk.path_coordinates(i).astype(float) + (r0, c0)
+        nodes = _path(sk, i)
+        path = sk.node_coordinates[nodes].astype(float) + (r0, c0)
         options = _apex_legs(path, dist)
         if kind in (0, 1):
-            nodes = sk.path(i)
             if degrees[nodes[0]] == 1:
                 options.append(path)
             if degrees[nodes[-1]] == 1:
@@ -202,7 +202,78 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
     return cands
 
 
-def branch_types(sk: Skeleton) -> np.ndarray:
+def skeleton_graph(skel: npt.NDArray[np.bool_]) -> PathGraph:
+    """The path graph (skan) of a skeleton image, built without its slow step.
+
+    The same graph as ``skan.Skeleton(skel)``'s: skan's pixel graph (8-connected,
+    edges weighted by the distance between the pixels), in which each cluster of
+    junction pixels (degree 3 or more) keeps only its minimum spanning tree, as
+    skan's ``_mst_junctions`` does. That step loops over every non-junction
+    pixel in Python in skan 0.13 (two thirds of the graph's cost, twice per
+    image); here it is one vectorised mask. It is returned as skan's
+    :class:`~skan.csr.PathGraph` (a ``Skeleton`` of it would build a dummy
+    skeleton first, at half the cost again). The tests check graph, paths,
+    degrees, lengths and coordinates against ``skan.Skeleton``.
+
+    Parameters
+    ----------
+    skel : ndarray of bool, shape (M, N)
+        A skeleton (one pixel wide lines).
+
+    Returns
+    -------
+    skan.csr.PathGraph
+    """
+    from scipy import sparse
+    from scipy.sparse import csgraph
+    from skan.csr import PathGraph, pixel_graph
+
+    skel = np.asarray(skel, dtype=bool)
+    graph, nodes = pixel_graph(skel, mask=skel, connectivity=skel.ndim, spacing=np.ones(skel.ndim))
+    degrees = np.diff(graph.indptr)
+    rows = np.repeat(np.arange(len(degrees)), degrees)
+    junction = degrees >= 3
+    # the edges between two junction pixels; of those, the ones not in the clusters'
+    # minimum spanning tree are dropped from the graph
+    both = sparse.csr_matrix(
+        (graph.data * (junction[rows] & junction[graph.indices]), graph.indices, graph.indptr),
+        shape=graph.shape,
+        copy=True,  # (eliminate_zeros works in place: the graph's own arrays must stay)
+    )
+    both.eliminate_zeros()
+    tree = csgraph.minimum_spanning_tree(both)
+    graph = graph - (both - (tree + tree.T))
+    coords = np.transpose(np.unravel_index(nodes, skel.shape))
+    return PathGraph.from_graph(adj=graph, node_coordinates=coords)
+
+
+def _path(sk: PathGraph | Skeleton, i: int) -> np.ndarray:
+    """The node ids of path `i` (``Skeleton.path``, which a PathGraph lacks)."""
+    return sk.paths.indices[sk.paths.indptr[i] : sk.paths.indptr[i + 1]]
+
+
+def pruned_image(
+    sk: PathGraph, skel: npt.NDArray[np.bool_], paths: npt.ArrayLike
+) -> npt.NDArray[np.bool_]:
+    """The skeleton image `skel` of `sk` without the given paths, thinned again.
+
+    What ``skan.Skeleton.prune_paths`` does to its image before it builds the
+    pruned graph: each path's pixels are wiped, its junction pixels kept, and
+    the rest is skeletonised again (a junction left with two branches may keep
+    a corner pixel too many). Build the graph with :func:`skeleton_graph`.
+    """
+    from skimage.morphology import skeletonize
+
+    image = np.array(skel, dtype=bool)
+    for i in np.asarray(paths, dtype=int):
+        ids = _path(sk, i)
+        ids = ids[sk.degrees[ids] <= 2]
+        rc = np.round(sk.node_coordinates[ids]).astype(int)
+        image[rc[:, 0], rc[:, 1]] = False
+    return skeletonize(image) & image
+
+
+def branch_types(sk: PathGraph | Skeleton) -> np.ndarray:
     """The ``branch_type`` column of :func:`skan.summarize`, without the rest of its table.
 
     0 tip to tip, 1 tip to junction, 2 junction to junction, 3 a cycle (skan's codes; the
