@@ -528,6 +528,40 @@ class TestAxes:
         # between pixels); OpenCV 5's interpolates float32 coordinates
         np.testing.assert_allclose(_bilinear(img, rows, cols), ref, atol=0.02)
 
+    @given(st.integers(0, 2**32 - 1), st.sampled_from([np.float32, np.float64]))
+    @settings(max_examples=30, deadline=None)
+    def test_profile_sampler_is_scipys(self, seed, dtype):
+        """sample_image is map_coordinates(order=1, mode="nearest"): to the bit on float32.
+
+        Inside and beyond the image, on whole pixels and between them, any shape of
+        coordinates; NaN where a coordinate is NaN.
+        """
+        from scipy import ndimage as ndi
+
+        from xrayjoints.joints import sample_image
+
+        rng = np.random.default_rng(seed)
+        img = rng.random((int(rng.integers(1, 40)), int(rng.integers(1, 30)))).astype(dtype)
+        h, w = img.shape
+        rows, cols = rng.uniform(-5, h + 5, (7, 50)), rng.uniform(-5, w + 5, (7, 50))
+        rows[0], cols[1] = np.round(rows[0]), np.round(cols[1])  # whole pixels
+        rows[2, :3], cols[2, 3:6] = [0, h - 1, -1], [0, w - 1, w]  # the edges
+        got = sample_image(img, rows, cols)
+        ref = ndi.map_coordinates(img, [rows, cols], order=1, mode="nearest")
+        assert got.shape == ref.shape and got.dtype == ref.dtype
+        if dtype is np.float32:
+            np.testing.assert_array_equal(got, ref)
+        else:  # (the same sums, in another order)
+            np.testing.assert_allclose(got, ref, rtol=1e-13, atol=1e-15)
+        rows[3, 5] = np.nan
+        assert np.isnan(sample_image(img, rows, cols)[3, 5])
+
+    def test_profile_sampler_leaves_other_dtypes_to_scipy(self):
+        from xrayjoints.joints import sample_image
+
+        img = np.arange(12, dtype=np.uint8).reshape(3, 4)
+        np.testing.assert_array_equal(sample_image(img, [0.0, 2.0], [1.0, 3.0]), [1, 11])
+
     @given(st.integers(0, 2**32 - 1))
     @settings(max_examples=10, deadline=None)
     def test_compiled_sampler_is_bilinear(self, seed):

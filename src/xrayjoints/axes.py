@@ -33,7 +33,14 @@ from scipy import ndimage as ndi
 
 from .anatomy import FINGERS
 from .hand import HandMask, border_band
-from .joints import BONE_SEARCH, _edge_pairs, bone_centre_kernel, skin_edges, skin_grid
+from .joints import (
+    BONE_SEARCH,
+    _edge_pairs,
+    bone_centre_kernel,
+    sample_image,
+    skin_edges,
+    skin_grid,
+)
 
 if TYPE_CHECKING:
     from skan import Skeleton
@@ -459,7 +466,7 @@ def _under_a_frame(
     p = p[: int(np.argmax(out))]
     if not len(p):
         return True
-    return bool(ndi.map_coordinates(ctx.work, p.T, order=1, mode="nearest").min() >= level)
+    return bool(sample_image(ctx.work, p[:, 0], p[:, 1]).min() >= level)
 
 
 def _contour_tips(ctx: _TipContext, found: list[TipCandidate]) -> list[TipCandidate]:
@@ -592,9 +599,7 @@ def _line_direction(points: np.ndarray, previous: np.ndarray) -> np.ndarray:
 
 
 def _sample(img: np.ndarray, rc: np.ndarray) -> float:
-    r = float(np.clip(rc[0], 0, img.shape[0] - 1))
-    c = float(np.clip(rc[1], 0, img.shape[1] - 1))
-    return float(ndi.map_coordinates(img, [[r], [c]], order=1)[0])
+    return float(sample_image(img, rc[:1], rc[1:2])[0])  # (the border replicated beyond it)
 
 
 def _angle_between(a: np.ndarray, b: np.ndarray) -> float:

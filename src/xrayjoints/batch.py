@@ -599,6 +599,10 @@ def _warm_up() -> None:
             10.0,
             length=20.0,
         )
+        # and the profiles' sampler
+        from .joints import sample_image
+
+        sample_image(np.zeros((4, 4), np.float32), [1.5], [1.5])
 
 
 def _execute(

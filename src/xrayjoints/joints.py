@@ -100,6 +100,74 @@ class DigitLandmarks:
     warnings: list[tuple[str, str]] = field(default_factory=list)
 
 
+_BILINEAR: list = []
+
+
+def sample_image(
+    img: npt.NDArray[np.floating], rows: npt.ArrayLike, cols: npt.ArrayLike
+) -> np.ndarray:
+    """Bilinear samples of `img` at (rows, cols), the border replicated beyond the image.
+
+    scipy's ``ndimage.map_coordinates(img, [rows, cols], order=1, mode="nearest")``,
+    compiled (numba, on first use): the profiles of a measurement take some
+    seventy thousand samples in two hundred calls, and scipy's general spline
+    code spends about a tenth of the measurement on them. The sums are taken in
+    double precision and returned in the image's dtype, as scipy's are (the
+    tests check the two agree to the bit on float32 images). Other dtypes go
+    to scipy.
+
+    Parameters
+    ----------
+    img : ndarray, shape (M, N)
+    rows, cols : array_like
+        Coordinates (any shape, the same for both).
+
+    Returns
+    -------
+    ndarray
+        The samples, shaped as `rows`; NaN at a NaN coordinate.
+
+    Examples
+    --------
+    >>> img = np.array([[0.0, 1.0], [2.0, 3.0]], np.float32)
+    >>> sample_image(img, [0.5, -4.0, 1.0], [0.5, 0.0, 9.0]).tolist()
+    [1.5, 0.0, 3.0]
+    """
+    rows, cols = np.asarray(rows, float), np.asarray(cols, float)
+    if img.ndim != 2 or img.dtype not in (np.float32, np.float64) or min(img.shape) < 1:
+        return ndi.map_coordinates(img, [rows, cols], order=1, mode="nearest")
+    out = np.empty(rows.size, img.dtype)
+    _bilinear_kernel()(img, rows.ravel(), cols.ravel(), out)
+    return out.reshape(rows.shape)
+
+
+def _bilinear_kernel():
+    """The compiled loop of :func:`sample_image`."""
+    if _BILINEAR:
+        return _BILINEAR[0]
+    import numba
+
+    @numba.njit(cache=False, nogil=True)
+    def kernel(img, rows, cols, out):
+        h, w = img.shape
+        for i in range(rows.shape[0]):
+            r, c = rows[i], cols[i]
+            if math.isnan(r) or math.isnan(c):
+                out[i] = np.nan
+                continue
+            r = min(max(r, 0.0), h - 1.0)
+            c = min(max(c, 0.0), w - 1.0)
+            r0, c0 = int(r), int(c)  # (floor: both are at least 0 here)
+            fr, fc = r - r0, c - c0
+            r1, c1 = min(r0 + 1, h - 1), min(c0 + 1, w - 1)
+            top = (1.0 - fc) * img[r0, c0] + fc * img[r0, c1]
+            bottom = (1.0 - fc) * img[r1, c0] + fc * img[r1, c1]
+            out[i] = (1.0 - fr) * top + fr * bottom
+
+    _BILINEAR.append(kernel)
+    return kernel
+
+
 def sample_profile(
     pixels: npt.NDArray[np.floating],
     axis: np.ndarray,
@@ -141,10 +209,12 @@ def sample_profile(
     tangent = np.gradient(pts, axis=0)
     tangent /= np.linalg.norm(tangent, axis=1, keepdims=True) + 1e-12
     normal = np.column_stack([-tangent[:, 1], tangent[:, 0]])
+    offs = np.linspace(-band, band, lines)
+    q = pts[None, :, :] + offs[:, None, None] * normal[None, :, :]
+    each = sample_image(pixels, q[..., 0], q[..., 1])
     acc = np.zeros(len(s))
-    for off in np.linspace(-band, band, lines):
-        q = pts + off * normal
-        acc += ndi.map_coordinates(pixels, [q[:, 0], q[:, 1]], order=1, mode="nearest")
+    for line in each:  # (line by line, in order: the same sums as one line at a time)
+        acc += line
     return Profile(s, acc / lines, pts)
 
 
@@ -680,8 +750,7 @@ def _centres_across(
         wide, sigma = skin_grid(width)
         rows = points[:, :1] + wide[None, :] * normal[0]
         cols = points[:, 1:] + wide[None, :] * normal[1]
-        v = ndi.map_coordinates(pixels, [rows.ravel(), cols.ravel()], order=1, mode="nearest")
-        smooth = ndi.gaussian_filter1d(v.reshape(k, -1), sigma, axis=1)
+        smooth = ndi.gaussian_filter1d(sample_image(pixels, rows, cols), sigma, axis=1)
         windows = []
         for row in smooth:
             left, right = skin_edges(row, wide)
@@ -690,12 +759,7 @@ def _centres_across(
             windows.append(grid[(grid > lo) & (grid < hi)])
     offs = np.concatenate(windows)
     at = np.repeat(np.arange(k), [len(w) for w in windows])
-    prof = ndi.map_coordinates(
-        pixels,
-        [points[at, 0] + offs * normal[0], points[at, 1] + offs * normal[1]],
-        order=1,
-        mode="nearest",
-    )
+    prof = sample_image(pixels, points[at, 0] + offs * normal[0], points[at, 1] + offs * normal[1])
     out: list[float | None] = []
     start = 0
     for w in windows:
@@ -844,7 +908,7 @@ def tuft_on_bone_line(
     s = np.arange(0.0, 0.5 * length + 0.6 * width, step)
     line = mid[None, :] + s[:, None] * u[None, :]
     vals = ndi.gaussian_filter1d(
-        ndi.map_coordinates(pixels, [line[:, 0], line[:, 1]], order=1, mode="nearest"),
+        sample_image(pixels, line[:, 0], line[:, 1]),
         max(0.7, 0.02 * width / step),
     )
     grad = np.gradient(vals)
@@ -901,10 +965,11 @@ def refine_along(
     normal = np.array([-t[1], t[0]])
     n = max(9, int(2 * reach * width) + 1)
     offs = np.linspace(-reach * width, reach * width, n)
+    across = np.linspace(-0.03 * width, 0.03 * width, 3)
+    q = point[None, None, :] + offs[None, :, None] * t + across[:, None, None] * normal
     acc = np.zeros(n)
-    for k in np.linspace(-0.03 * width, 0.03 * width, 3):
-        q = point[None, :] + offs[:, None] * t[None, :] + k * normal[None, :]
-        acc += ndi.map_coordinates(pixels, [q[:, 0], q[:, 1]], order=1, mode="nearest")
+    for line in sample_image(pixels, q[..., 0], q[..., 1]):  # (in order, as one by one)
+        acc += line
     v = ndi.gaussian_filter1d(acc / 3, max(0.5, 0.01 * width / (offs[1] - offs[0])))
     at = gap_centre(v, offs)
     return np.asarray(point, float) if at is None else np.asarray(point, float) + at * t
