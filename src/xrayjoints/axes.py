@@ -32,7 +32,7 @@ import numpy.typing as npt
 from scipy import ndimage as ndi
 
 from .anatomy import FINGERS
-from .hand import HandMask, border_band
+from .hand import HandMask, _median, border_band
 from .joints import (
     BONE_SEARCH,
     _edge_pairs,
@@ -188,11 +188,11 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
             vals = dist[np.round(p[:, 0]).astype(int), np.round(p[:, 1]).astype(int)]
             k = max(2, len(p))
             core = vals[int(0.15 * k) : max(int(0.7 * k), int(0.15 * k) + 1)]
-            width = 2.0 * float(np.median(core)) if len(core) else 0.0
+            width = 2.0 * _median(core) if len(core) else 0.0
             # near the tip two touching digits are still apart: that width tells fingers
             # from pairs of fingers merged in the mask
             distal = vals[int(0.1 * k) : max(int(0.4 * k), int(0.1 * k) + 1)]
-            tip_width = 2.0 * float(np.median(distal)) if len(distal) else width
+            tip_width = 2.0 * _median(distal) if len(distal) else width
             if width < 3 or length < 0.8 * width:
                 continue
             span = p[min(len(p) - 1, max(2, int(1.5 * width)))] - tip
@@ -338,7 +338,7 @@ def _apex_legs(path: np.ndarray, dist: np.ndarray) -> list[np.ndarray]:
         return []
     r = np.clip(np.round(path[:, 0]).astype(int), 0, dist.shape[0] - 1)
     c = np.clip(np.round(path[:, 1]).astype(int), 0, dist.shape[1] - 1)
-    width = 2.0 * float(np.median(dist[r, c]))
+    width = 2.0 * _median(dist[r, c])
     k = max(4, round(3.0 * width))  # (the bridge between the tips is about a width long)
     if n < 3 * k:  # each leg at least three widths long past the turn
         return []

@@ -226,7 +226,7 @@ def profile_noise(values: npt.NDArray[np.floating]) -> float:
     >>> profile_noise(np.array([0.0, 1.0, 0.0, 1.0]))
     1.5
     """
-    return 1.5 * float(np.median(np.abs(np.diff(values)))) if len(values) > 1 else 0.0
+    return 1.5 * _median(np.abs(np.diff(values))) if len(values) > 1 else 0.0
 
 
 def _half_crossing(
@@ -312,7 +312,7 @@ def locate_landmarks(
 
     # --- TIP: the first sustained rise from the background (beyond the skin) to soft tissue
     hi_tip = min(n - 2, tip_index + px(0.35))
-    bg = float(np.median(v[: max(2, px(0.15))]))
+    bg = _median(v[: max(2, px(0.15))])
     level = bg + max(6 * noise, 0.05 * (float(v[: hi_tip + 1].max()) - bg))
     above = v[: hi_tip + 1] > level
     run = px(0.04)
@@ -341,7 +341,7 @@ def locate_landmarks(
             i_skin = int(steps[0])
     # the soft-tissue plateau just inside
     j0, j1 = min(n - 1, i_skin + px(0.05)), min(n - 1, i_skin + px(0.1))
-    soft = float(np.median(v[j0 : j1 + 1]))
+    soft = _median(v[j0 : j1 + 1])
     if soft - bg < 3 * noise:
         out.warnings.append(("low-contrast", f"the {finger}'s skin edge is barely visible"))
     s_tip = _half_crossing(v, s, max(0, i_skin - px(0.15)), min(n - 2, i_skin + px(0.15)), bg, soft)
@@ -373,11 +373,10 @@ def locate_landmarks(
     win = px(0.07)  # narrow: a joint space is 1-2 mm, a broad trough is not a joint
     dips = ndi.grey_closing(v, size=2 * win + 1) - v
     lo = int(np.searchsorted(s, s_tuft + 0.25 * width))
-    peaks = [
-        i
-        for i in range(max(lo, 1), n - 1)
-        if dips[i] >= dips[i - 1] and dips[i] > dips[i + 1] and dips[i] > 2.5 * noise
-    ]
+    idx = np.arange(max(lo, 1), n - 1)
+    depth = dips[idx]
+    peaks = idx[(depth >= dips[idx - 1]) & (depth > dips[idx + 1]) & (depth > 2.5 * noise)]
+    peaks = peaks.tolist()
     # keep the strongest within a neighbourhood of a tenth of a width
     peaks.sort(key=lambda i: -dips[i])
     chosen: list[int] = []
