@@ -66,6 +66,18 @@ class TestHand:
             assert hm.mask[round(r.y * hm.scale), round(r.x * hm.scale)]
         assert hm.mask.mean() < 0.5
 
+    @pytest.mark.parametrize("log_scale", [False, True])
+    def test_a_mask_at_another_level_reuses_the_top_hat(self, phantom, log_scale):
+        """digit_mask(like=...) at a given level is the mask computed afresh at that level."""
+        first = digit_mask(phantom.pixels, log_scale=log_scale)
+        for level in (0.5 * first.threshold, 2.0 * first.threshold):
+            fresh = digit_mask(phantom.pixels, log_scale=log_scale, threshold=level)
+            again = digit_mask(phantom.pixels, log_scale=log_scale, threshold=level, like=first)
+            assert again.given and again.threshold == level and again.scale == fresh.scale
+            np.testing.assert_array_equal(again.mask, fresh.mask)
+            np.testing.assert_array_equal(again.tophat, fresh.tophat)
+            assert again.mask.sum() != first.mask.sum()  # (another level: another mask)
+
     def test_blank_image_has_no_tips(self):
         rng = np.random.default_rng(3)
         hm = digit_mask(rng.normal(0.3, 0.01, (400, 300)).astype(np.float32))

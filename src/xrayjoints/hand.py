@@ -409,6 +409,7 @@ def digit_mask(
     long_side: int = WORK_LONG_SIDE,
     log_scale: bool = False,
     threshold: float | None = None,
+    like: HandMask | None = None,
 ) -> HandMask:
     """Mask of the digits, found by their width, at working resolution.
 
@@ -428,16 +429,22 @@ def digit_mask(
         from the top-hat's statistics over the whole image (median + 6 MAD,
         at least a fifth of Otsu's level), and, for a film inside a dark
         surround (:func:`film_region`), at least half its texture's level.
+    like : HandMask, optional
+        With a `threshold`: a mask of the same `pixels` (the same `long_side`
+        and `log_scale`) whose top-hat is taken at that level instead (the
+        working copy and the top-hat are not computed again). Ignored without
+        a `threshold`.
 
     Returns
     -------
     HandMask
     """
+    if like is not None and threshold is not None:
+        return _masked(like.scale, like.work, like.tophat, threshold, True)
     work, scale = to_work(pixels, long_side)
     smooth = cv2.GaussianBlur(work, (0, 0), 1.0)
     if log_scale:
         smooth = np.log(np.clip(smooth, 0.0, None) + LOG_OFFSET).astype(np.float32)
-    n = max(work.shape)
     # the opening (what is wider than a finger) is smooth: compute it at a quarter of the
     # working resolution, where the disk is small, and bring it back up
     quarter = cv2.resize(smooth, None, fx=0.25, fy=0.25, interpolation=cv2.INTER_AREA)
@@ -468,6 +475,18 @@ def digit_mask(
         if film is not None and film.mean() > 0.15:
             med_f, mad_f = _median_mad(tophat[film])
             threshold = max(threshold, FILM_SHARE * (med_f + 2.0 * mad_f))
+    return _masked(scale, work, tophat, threshold, given)
+
+
+def _masked(
+    scale: float,
+    work: npt.NDArray[np.float32],
+    tophat: npt.NDArray[np.float32],
+    threshold: float,
+    given: bool,
+) -> HandMask:
+    """The digits' mask: the top-hat above `threshold`, cleaned (see :func:`digit_mask`)."""
+    n = max(work.shape)
     mask = (tophat > threshold).astype(np.uint8)
     # drop what is thinner than a finger: film edges, letter strokes, noise
     r = max(2, round(0.006 * n))

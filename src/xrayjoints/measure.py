@@ -220,7 +220,9 @@ def _find_fingers(
         # the image's statistics (a hand that fills the film, a mottled film) lift the
         # threshold up to the digits' own soft tissue, and the mask keeps little more than
         # the bones: take the mask again at a fixed share of the soft tissue's level
-        hm = digit_mask(pixels, long_side=params.work_long_side, threshold=SOFT_SHARE * level)
+        hm = digit_mask(
+            pixels, long_side=params.work_long_side, threshold=SOFT_SHARE * level, like=hm
+        )
         cands = find_tips(hm)
         named = identify_fingers(cands)
     groups = split_hands(cands)
