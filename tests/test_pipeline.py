@@ -736,25 +736,6 @@ class TestAxes:
         assert _free_length(half, 20.0) == 50
         assert _free_length(np.full(30, 10.0), 20.0) == 20
 
-    @given(st.integers(0, 2**32 - 1))
-    @settings(max_examples=25, deadline=None)
-    def test_branch_types_are_skans(self, seed):
-        """The tip finder's branch kinds are summarize's branch_type column, pruned or not."""
-        import warnings
-
-        from skan import Skeleton, summarize
-
-        from xrayjoints.axes import branch_types
-
-        skel = self._strokes(seed)
-        if skel.sum() < 3:
-            return
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # skan's own pandas and numba deprecations
-            sk = Skeleton(skel)
-            table = summarize(sk, separator="_")
-        np.testing.assert_array_equal(branch_types(sk), table.branch_type.to_numpy())
-
     @staticmethod
     def _strokes(seed: int, size: int = 140) -> np.ndarray:
         """A random skeleton: strokes of any width (tips, junctions), sometimes a loop."""
@@ -786,10 +767,13 @@ class TestAxes:
     @given(st.integers(0, 2**32 - 1))
     @settings(max_examples=40, deadline=None)
     def test_skeleton_graph_is_skans(self, seed):
-        """skeleton_graph is skan's Skeleton, pruned or not (pruned_image is prune_paths')."""
+        """skeleton_graph is skan's Skeleton, pruned or not (pruned_image is prune_paths').
+
+        And the tip finder's branch kinds are skan's summarize's branch_type column.
+        """
         import warnings
 
-        from skan import Skeleton
+        from skan import Skeleton, summarize
 
         from xrayjoints.axes import branch_types, pruned_image, skeleton_graph
 
@@ -797,9 +781,11 @@ class TestAxes:
         if skel.sum() < 3:
             return
         with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # skan's numba deprecations
+            warnings.simplefilter("ignore")  # skan's own pandas and numba deprecations
             skans, ours = Skeleton(skel), skeleton_graph(skel)
             self._same_graph(ours, skans)
+            table = summarize(skans, separator="_")
+            np.testing.assert_array_equal(branch_types(ours), table.branch_type.to_numpy())
             spurs = np.flatnonzero(branch_types(skans) == 1)[:3]
             if 0 < len(spurs) < skans.n_paths:
                 self._same_graph(
