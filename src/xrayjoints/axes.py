@@ -1117,7 +1117,7 @@ _KERNEL: dict = {}
 def _track_kernel(part: str = "track"):
     """The compiled tracking loop of one digit, or (`part` "sample") its image sampler.
 
-    Built on first use: numba compiles them (about a second).
+    Built on first use: numba compiles them (one to three seconds).
     """
     if _KERNEL:
         return _KERNEL[part]

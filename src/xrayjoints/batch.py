@@ -583,15 +583,15 @@ def _warm_up() -> None:
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        from skan import Skeleton, summarize
+        # skan's compiled graph code, as the tip finder uses it
+        from .axes import branch_types, skeleton_graph, track_axis
 
         tiny = np.zeros((7, 7), bool)
         tiny[3, 1:6] = True
         tiny[1:6, 3] = True
-        summarize(Skeleton(tiny), separator="_")
-        # the axis tracker's compiled loop (numba, about a second)
-        from .axes import track_axis
-
+        graph = skeleton_graph(tiny)
+        branch_types(graph), graph.distances  # (compiled on first use)
+        # the axis tracker's compiled loop (numba, a few seconds)
         track_axis(
             np.zeros((40, 40), np.float32),
             np.array([5.0, 20.0]),

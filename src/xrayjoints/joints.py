@@ -120,7 +120,7 @@ def sample_image(
     ----------
     img : ndarray, shape (M, N)
     rows, cols : array_like
-        Coordinates (any shape, the same for both).
+        Coordinates (any shapes that broadcast together).
 
     Returns
     -------
@@ -133,7 +133,7 @@ def sample_image(
     >>> sample_image(img, [0.5, -4.0, 1.0], [0.5, 0.0, 9.0]).tolist()
     [1.5, 0.0, 3.0]
     """
-    rows, cols = np.asarray(rows, float), np.asarray(cols, float)
+    rows, cols = np.broadcast_arrays(np.asarray(rows, float), np.asarray(cols, float))
     if img.ndim != 2 or img.dtype not in (np.float32, np.float64) or min(img.shape) < 1:
         return ndi.map_coordinates(img, [rows, cols], order=1, mode="nearest")
     out = np.empty(rows.size, img.dtype)
