@@ -416,10 +416,13 @@ def _scored(
     # (sampled at the distal width: the width of two digits merged in the mask would
     # reach past the background into a film edge)
     reach = min(width, tip_width) if tip_width >= 3 else width
-    inside = _sample(ctx.work, tip + 0.5 * reach * direction)
-    # (the darkest of three points just beyond the skin: a bright film edge a little further
-    # out must not hide a fingertip)
-    beyond = min(_sample(ctx.work, tip - f * reach * direction) for f in BEYOND_TIP)
+    # (beyond: the darkest of three points just beyond the skin: a bright film edge a little
+    # further out must not hide a fingertip)
+    at = np.array(
+        [tip + 0.5 * reach * direction] + [tip - f * reach * direction for f in BEYOND_TIP]
+    )
+    seen = sample_image(ctx.work, at[:, 0], at[:, 1])
+    inside, beyond = float(seen[0]), float(seen[1:].min())
     tipness = (inside - beyond) / max(inside - ctx.ground, 1e-3)
     if not cut and tipness < 0.15 and to_border < FRAME_REACH * width:
         # a digit whose tip lies under a frame along the border (a collimation edge, a film
@@ -596,10 +599,6 @@ def _line_direction(points: np.ndarray, previous: np.ndarray) -> np.ndarray:
     _, _, vt = np.linalg.svd(centred, full_matrices=False)
     d = vt[0]
     return d if float(np.dot(d, previous)) >= 0 else -d
-
-
-def _sample(img: np.ndarray, rc: np.ndarray) -> float:
-    return float(sample_image(img, rc[:1], rc[1:2])[0])  # (the border replicated beyond it)
 
 
 def _angle_between(a: np.ndarray, b: np.ndarray) -> float:
@@ -1103,7 +1102,7 @@ def _finish_track(
         else np.asarray(direction, float)
     )
     n_ext = int(distal_margin * width / step)
-    ext = np.array([track[0] - (k * step) * d0 for k in range(n_ext, 0, -1)]).reshape(-1, 2)
+    ext = track[0] - (np.arange(n_ext, 0, -1)[:, None] * step) * d0[None, :]
     full = np.vstack([ext, track]) if len(ext) else track
     # smooth along the arc (keeps the ends fixed in place)
     sigma = max(1.0, 0.25 * width / step)
@@ -1284,4 +1283,4 @@ def skin_width(pixels: npt.NDArray[np.floating], midline: np.ndarray, width: flo
         left, right = skin_edges(v, offs)
         if left is not None and right is not None:
             found.append(right - left)
-    return float(np.median(found)) if len(found) >= 2 else None
+    return _median(np.asarray(found)) if len(found) >= 2 else None
