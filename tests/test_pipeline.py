@@ -283,6 +283,22 @@ class TestHand:
         v = np.round(np.asarray(values, dtype) * 7) / 7  # (many ties)
         assert _median(v) == float(np.median(v))
 
+    @given(
+        st.lists(st.floats(0, 1, width=32), min_size=1, max_size=300),
+        st.sampled_from([np.float32, np.float64]),
+        st.one_of(st.sampled_from([0, 5, 10, 50, 90, 95, 99, 100]), st.floats(0, 100)),
+        st.booleans(),
+    )
+    @settings(max_examples=150, deadline=None)
+    def test_percentile_is_numpys(self, values, dtype, q, ties):
+        """The fast percentile is np.percentile (linear), to the bit, ties and ends included."""
+        from xrayjoints.hand import _percentile
+
+        v = np.asarray(values, dtype)
+        if ties:
+            v = np.round(v * 7) / 7
+        assert _percentile(v, q) == float(np.percentile(v, q))
+
 
 class TestAxes:
     @pytest.mark.parametrize("side", ["left", "right"])

@@ -32,7 +32,7 @@ import numpy.typing as npt
 from scipy import ndimage as ndi
 
 from .anatomy import FINGERS
-from .hand import HandMask, _median, border_band
+from .hand import HandMask, _median, _percentile, border_band
 from .joints import (
     BONE_SEARCH,
     _edge_pairs,
@@ -169,7 +169,7 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
         dist,
         work,
         border_band(mask.shape),
-        float(np.percentile(work, 5)),
+        _percentile(work, 5),
         np.array(ndi.center_of_mass(mask)),
     )
     cands: list[TipCandidate] = []

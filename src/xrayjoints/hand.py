@@ -14,6 +14,7 @@ resolution whose long side is about 512 pixels.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -109,7 +110,7 @@ def film_region(work: npt.NDArray[np.floating]) -> npt.NDArray[np.bool_] | None:
     """
     v = cv2.GaussianBlur(np.asarray(work, np.float32), (0, 0), max(0.5, 0.004 * max(work.shape)))
     ground = float(np.median(_border(v)))
-    top = float(np.percentile(v, 99))
+    top = _percentile(v, 99)
     if top - ground < 1e-3:
         return None
     dark = (v < ground + 0.12 * (top - ground)).astype(np.uint8)
@@ -395,6 +396,29 @@ def _median(values: npt.NDArray[np.floating]) -> float:
         return float(part[n // 2])
     # (the other middle value is the largest of the lower half)
     return float(np.mean(np.array([part[: n // 2].max(), part[n // 2]])))
+
+
+def _percentile(values: npt.NDArray[np.floating], q: float) -> float:
+    """``np.percentile(values, q)`` of finite values (its linear method), in less time.
+
+    numpy partitions at four places (the ends too, for its NaN check), which on a
+    large array costs several times one partition; the two order statistics
+    around the percentile are one partition and the smallest value above it.
+    They are interpolated as numpy does, in the array's precision (the tests
+    compare, to the bit).
+    """
+    v = np.asarray(values).ravel()
+    n = v.size
+    at = (n - 1) * (q / 100.0)
+    lo = min(max(math.floor(at), 0), n - 1)
+    if at >= n - 1:
+        lo = n - 1
+    part = np.partition(v, lo)
+    a = part[lo]
+    b = part[lo + 1 :].min() if lo + 1 < n else a
+    t = at - lo if 0 <= at < n - 1 else 0.0
+    diff = b - a
+    return float(b - diff * (1 - t) if t >= 0.5 else a + diff * t)
 
 
 def _median_mad(values: npt.NDArray[np.floating]) -> tuple[float, float]:

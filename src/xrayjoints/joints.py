@@ -31,7 +31,7 @@ import numpy.typing as npt
 from scipy import ndimage as ndi
 
 from .anatomy import JOINTS
-from .hand import _median
+from .hand import _median, _percentile
 
 __all__ = ["DigitLandmarks", "Profile", "locate_landmarks", "sample_profile"]
 
@@ -351,9 +351,7 @@ def locate_landmarks(
     # --- TUFT: the rise from soft tissue to bone, 0.08-0.6 widths proximal to the skin
     a, b = min(n - 2, i_skin + px(0.08)), min(n - 2, i_skin + px(0.6))
     i_tuft = a + int(np.argmax(grad[a : b + 1])) if b > a else a
-    bone = (
-        float(np.percentile(v[i_tuft : min(n, i_tuft + px(0.5))], 90)) if i_tuft < n - 1 else soft
-    )
+    bone = _percentile(v[i_tuft : min(n, i_tuft + px(0.5))], 90) if i_tuft < n - 1 else soft
     # the tuft tapers to a point, so the bone ends early in the rise (40 % of the way)
     # searched from just inside the skin, never distal to it; no crossing: the steepest point
     s_tuft = _half_crossing(
@@ -921,7 +919,7 @@ def tuft_on_bone_line(
     tail = vals[i_end : i_end + max(3, round(0.25 * width / step))]
     if i_end < 3 or len(tail) < 3:
         return None
-    bone = float(np.percentile(vals[:i_end], 90))
+    bone = _percentile(vals[:i_end], 90)
     if bone - float(tail.min()) < 0.02:
         return None
     return mid + s[i_end] * u
@@ -1079,7 +1077,7 @@ def locate_cmc(
     dips = ndi.grey_closing(v, size=2 * win + 1) - v
     falls = -np.gradient(ndi.gaussian_filter1d(raw, max(0.7, 0.03 * width / ds))) * win
     noise = profile_noise(raw) + 1e-6
-    contrast = float(np.percentile(v, 90) - np.percentile(v, 10)) + 1e-6
+    contrast = float(_percentile(v, 90) - _percentile(v, 10)) + 1e-6
     contrast = max(contrast, 10 * noise)
     best, best_score, best_is_dip = None, 0.0, False
     # candidates: local peaks of either signal near the expected length, above the noise

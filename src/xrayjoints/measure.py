@@ -28,7 +28,7 @@ from .axes import (
     track_axes,
 )
 from .errors import NoHandFoundError
-from .hand import HandMask, digit_mask
+from .hand import HandMask, _percentile, digit_mask
 from .io import Radiograph
 from .joints import (
     JOINT_STATIONS,
@@ -437,7 +437,7 @@ def _tips_in_the_open(m: Measurement, pixels: np.ndarray) -> float:
     """
     if m.inverted:
         pixels = 1.0 - pixels
-    ground = float(np.percentile(pixels[::8, ::8], 5))  # (a sparse sample: this runs always)
+    ground = _percentile(pixels[::8, ::8], 5)  # (a sparse sample: this runs always)
     ratios = []
     for finger, axis in m.axes.items():
         tuft = next((lm for lm in m.landmarks if lm.finger == finger and lm.name == "TUFT"), None)
@@ -701,8 +701,8 @@ def _noise_share(values: np.ndarray) -> float:
     """A profile's noise over its 5-95 % range (see :func:`~xrayjoints.joints.profile_noise`)."""
     if len(values) < 3:
         return 0.0
-    lo, hi = np.percentile(values, [5, 95])
-    return profile_noise(values) / max(float(hi - lo), 1e-9)
+    lo, hi = _percentile(values, 5), _percentile(values, 95)
+    return profile_noise(values) / max(hi - lo, 1e-9)
 
 
 #: The skin's width replaces the mask's when it is this much wider ...
