@@ -394,8 +394,9 @@ def _median(values: npt.NDArray[np.floating]) -> float:
     part = np.partition(v, n // 2)
     if n % 2:
         return float(part[n // 2])
-    # (the other middle value is the largest of the lower half)
-    return float(np.mean(np.array([part[: n // 2].max(), part[n // 2]])))
+    # (the other middle value is the largest of the lower half; their mean in the array's
+    # precision, as np.mean takes it)
+    return float((part[: n // 2].max() + part[n // 2]) / 2)
 
 
 def _percentile(values: npt.NDArray[np.floating], q: float) -> float:

@@ -70,7 +70,7 @@ class Profile:
 
     def tangent_at(self, s: float) -> np.ndarray:
         """Unit vector along the axis (distal to proximal) at arc length `s`."""
-        i = int(np.clip(np.searchsorted(self.s, s), 1, len(self.s) - 1))
+        i = min(max(int(np.searchsorted(self.s, s)), 1), len(self.s) - 1)
         t = self.points[min(i + 1, len(self.s) - 1)] - self.points[max(i - 2, 0)]
         return t / (np.linalg.norm(t) + 1e-12)
 
@@ -808,7 +808,7 @@ def centre_on_bone(
         (row, col); the axis point itself when the edges are not clear.
     """
     p = profile.point_at(s_at)
-    i = int(np.clip(np.searchsorted(profile.s, s_at), 1, len(profile.s) - 1))
+    i = min(max(int(np.searchsorted(profile.s, s_at)), 1), len(profile.s) - 1)
     t = profile.points[min(i + 1, len(profile.s) - 1)] - profile.points[max(i - 1, 0)]
     t = t / (np.linalg.norm(t) + 1e-12)
     normal = np.array([-t[1], t[0]])
@@ -816,7 +816,7 @@ def centre_on_bone(
     centres = [c for c in _centres_across(pixels, at, normal, width, inside_skin) if c is not None]
     if not centres:
         return p
-    off = float(np.clip(_median(np.asarray(centres)), -0.25 * width, 0.25 * width))
+    off = min(max(_median(np.asarray(centres)), -0.25 * width), 0.25 * width)
     return p + off * normal
 
 
