@@ -412,12 +412,10 @@ def _percentile(values: npt.NDArray[np.floating], q: float) -> float:
     n = v.size
     at = (n - 1) * (q / 100.0)
     lo = min(max(math.floor(at), 0), n - 1)
-    if at >= n - 1:
-        lo = n - 1
     part = np.partition(v, lo)
     a = part[lo]
-    b = part[lo + 1 :].min() if lo + 1 < n else a
-    t = at - lo if 0 <= at < n - 1 else 0.0
+    b = part[lo + 1 :].min() if lo + 1 < n else a  # (at the top: a itself, whatever t is)
+    t = at - lo
     diff = b - a
     return float(b - diff * (1 - t) if t >= 0.5 else a + diff * t)
 

@@ -1077,7 +1077,7 @@ def locate_cmc(
     dips = ndi.grey_closing(v, size=2 * win + 1) - v
     falls = -np.gradient(ndi.gaussian_filter1d(raw, max(0.7, 0.03 * width / ds))) * win
     noise = profile_noise(raw) + 1e-6
-    contrast = float(_percentile(v, 90) - _percentile(v, 10)) + 1e-6
+    contrast = _percentile(v, 90) - _percentile(v, 10) + 1e-6
     contrast = max(contrast, 10 * noise)
     best, best_score, best_is_dip = None, 0.0, False
     # candidates: local peaks of either signal near the expected length, above the noise
