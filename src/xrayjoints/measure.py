@@ -859,9 +859,8 @@ def _cmc_start(
     j1 = at - positions[nxt]
     if j1 <= 0:
         return None
-    centred = centre_on_bone(pixels, profile, at, width)
-    start = refine_along(pixels, centred, profile.tangent_at(at), width)
     direction = profile.tangent_at(at)
+    start = refine_along(pixels, centre_on_bone(pixels, profile, at, width), direction, width)
     return TrackStart(start, direction, width, length=1.6 * _mc_ratio(finger) * j1), j1
 
 
