@@ -590,6 +590,33 @@ class TestAxes:
         img = np.arange(12, dtype=np.uint8).reshape(3, 4)
         np.testing.assert_array_equal(sample_image(img, [0.0, 2.0], [1.0, 3.0]), [1, 11])
 
+    def test_compiled_loops_load_from_numbas_cache(self, tmp_path):
+        """A second process loads the tracker's and the sampler's loops instead of compiling."""
+        import os
+        import subprocess
+        import sys
+
+        script = (
+            "import numpy as np\n"
+            "from xrayjoints import _compiled\n"
+            "from xrayjoints.axes import track_axis\n"
+            "from xrayjoints.joints import sample_image\n"
+            "img = np.zeros((40, 40), np.float32)\n"
+            "img[:, 15:25] = 1\n"
+            "track_axis(img, np.array([5.0, 20.0]), np.array([1.0, 0.0]), 10.0, length=20.0)\n"
+            "sample_image(img, [1.5], [2.5])\n"
+            "print(sum(sum(getattr(_compiled, f).stats.cache_hits.values())"
+            " for f in ('run_track', 'bilinear')))\n"
+        )
+        env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+        runs = [
+            subprocess.run(
+                [sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True
+            ).stdout.split()[-1]
+            for _ in range(2)
+        ]
+        assert runs == ["0", "2"]  # (the tracker calls bone_centre inside its own code)
+
     @given(st.integers(0, 2**32 - 1))
     @settings(max_examples=10, deadline=None)
     def test_compiled_sampler_is_bilinear(self, seed):

@@ -36,7 +36,6 @@ from .hand import HandMask, _median, _percentile, border_band
 from .joints import (
     BONE_SEARCH,
     _edge_pairs,
-    bone_centre_kernel,
     sample_image,
     skin_edges,
     skin_grid,
@@ -1110,112 +1109,15 @@ def _finish_track(
     return sm, len(ext)
 
 
-_KERNEL: dict = {}
-
-
 def _track_kernel(part: str = "track"):
     """The compiled tracking loop of one digit, or (`part` "sample") its image sampler.
 
-    Built on first use: numba compiles them (one to three seconds).
+    :func:`xrayjoints._compiled.run_track` and :func:`~xrayjoints._compiled.sample_f32`
+    (numba compiles them on first use, or loads them from its cache).
     """
-    if _KERNEL:
-        return _KERNEL[part]
-    import numba
+    from . import _compiled
 
-    @numba.njit(cache=False, nogil=True)
-    def sample(img, r, c):
-        # bilinear, the border replicated, in float32 (as OpenCV 5's remap; the tests compare
-        # it with scipy's)
-        h, w = img.shape
-        r32, c32 = np.float32(r), np.float32(c)
-        fr0, fc0 = math.floor(r32), math.floor(c32)
-        fr, fc = r32 - np.float32(fr0), c32 - np.float32(fc0)
-        ir, ic = int(fr0), int(fc0)
-        one = np.float32(1.0)
-        r0, r1 = min(max(ir, 0), h - 1), min(max(ir + 1, 0), h - 1)
-        c0, c1 = min(max(ic, 0), w - 1), min(max(ic + 1, 0), w - 1)
-        top = img[r0, c0] * (one - fc) + img[r0, c1] * fc
-        bottom = img[r1, c0] * (one - fc) + img[r1, c1] * fc
-        return top * (one - fr) + bottom * fr
-
-    centre = bone_centre_kernel()
-
-    @numba.njit(cache=False, nogil=True)
-    def run_track(
-        img, pr, pc, dr, dc, width, step, n_steps, guide, offs, il, ir, wt, lim, out, state
-    ):
-        h, w = img.shape
-        n_off = offs.shape[0]
-        prof = np.zeros(n_off)
-        ng = guide.shape[0]
-        guided = ng > 0
-        g_at = 0
-        run = 0
-        out[0, 0], out[0, 1] = pr, pc
-        count = 1
-        for _ in range(n_steps):
-            qr, qc = pr + step * dr, pc + step * dc
-            if not (0 <= qr <= h - 1 and 0 <= qc <= w - 1):
-                state[4] = 1.0  # (it left the image)
-                break
-            nr, nc = -dc, dr
-            # how far the track is from the digit's midline, as far as that is known
-            off = 0.0
-            if guided:
-                best, kbest = np.inf, 0
-                for k in range(g_at, min(g_at + 24, ng)):
-                    d2 = (guide[k, 0] - qr) ** 2 + (guide[k, 1] - qc) ** 2
-                    if d2 < best:
-                        best, kbest = d2, k
-                g_at = kbest
-                if g_at >= ng - 1:
-                    guided = False
-                else:
-                    off = (qr - guide[g_at, 0]) * nr + (qc - guide[g_at, 1]) * nc
-            # three parallel profiles across the axis, a step apart along it, summed
-            for j in range(n_off):
-                ra, ca = qr + offs[j] * nr, qc + offs[j] * nc
-                v = sample(img, ra - step * dr, ca - step * dc) + sample(img, ra, ca)
-                prof[j] = v + sample(img, ra + step * dr, ca + step * dc)
-            shift = centre(prof, offs, il, ir, wt)  # the bone's middle (joints.bone_centre)
-            if math.isnan(shift):
-                # no clear bone edges (the pulp, a joint): the centre of brightness
-                total, moment = 0.0, 0.0
-                rise = (prof[n_off - 1] - prof[0]) / (n_off - 1)
-                for j in range(n_off):  # (the base line from end to end, as np.linspace)
-                    base = j * rise + prof[0] if j < n_off - 1 else prof[n_off - 1]
-                    if abs(offs[j]) <= 0.35 * width and prof[j] > base:
-                        wgt = (prof[j] - base) ** 2
-                        total += wgt
-                        moment += wgt * offs[j]
-                shift = moment / total if total > 1e-12 else 0.0
-            # only a small sideways step (slope 0.2): a neighbouring bone must not capture
-            # the track; but a bone seen steadily to one side (a curved digit) is followed
-            # faster
-            if abs(shift) > 0.12 * width and (shift > 0) == (run > 0):
-                run += 1 if shift > 0 else -1
-            else:
-                run = (1 if shift > 0 else -1) if abs(shift) > 0.12 * width else 0
-            cap = (0.5 if abs(run) >= 3 else 0.2) * step
-            side = min(max(0.5 * shift, -cap), cap)
-            qr, qc = qr + side * nr, qc + side * nc
-            if guided and abs(off + side) > lim:  # the bones lie in the digit's middle
-                pull = off + side - (lim if off + side > 0 else -lim)
-                qr, qc = qr - pull * nr, qc - pull * nc
-            mr, mc = qr - pr, qc - pc
-            nm = math.sqrt(mr * mr + mc * mc)
-            if nm > 1e-9:
-                dr, dc = 0.85 * dr + 0.15 * mr / nm, 0.85 * dc + 0.15 * mc / nm
-                norm = math.sqrt(dr * dr + dc * dc)
-                dr, dc = dr / norm, dc / norm
-            pr, pc = qr, qc
-            out[count, 0], out[count, 1] = pr, pc
-            count += 1
-        state[0], state[1], state[2], state[3] = pr, pc, dr, dc
-        return count
-
-    _KERNEL.update(track=run_track, sample=sample)
-    return _KERNEL[part]
+    return _compiled.run_track if part == "track" else _compiled.sample_f32
 
 
 #: Where the digit's width is measured across its skin: these distances from the skeleton's tip

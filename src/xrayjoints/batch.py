@@ -591,7 +591,7 @@ def _warm_up() -> None:
         tiny[1:6, 3] = True
         graph = skeleton_graph(tiny)
         branch_types(graph), graph.distances  # (compiled on first use)
-        # the axis tracker's compiled loop (numba, a few seconds)
+        # the axis tracker's compiled loop (numba: a few seconds, or loaded from its cache)
         track_axis(
             np.zeros((40, 40), np.float32),
             np.array([5.0, 20.0]),

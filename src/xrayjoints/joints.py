@@ -100,9 +100,6 @@ class DigitLandmarks:
     warnings: list[tuple[str, str]] = field(default_factory=list)
 
 
-_BILINEAR: list = []
-
-
 def sample_image(
     img: npt.NDArray[np.floating], rows: npt.ArrayLike, cols: npt.ArrayLike
 ) -> np.ndarray:
@@ -142,30 +139,10 @@ def sample_image(
 
 
 def _bilinear_kernel():
-    """The compiled loop of :func:`sample_image`."""
-    if _BILINEAR:
-        return _BILINEAR[0]
-    import numba
+    """The compiled loop of :func:`sample_image` (:func:`xrayjoints._compiled.bilinear`)."""
+    from . import _compiled
 
-    @numba.njit(cache=False, nogil=True)
-    def kernel(img, rows, cols, out):
-        h, w = img.shape
-        for i in range(rows.shape[0]):
-            r, c = rows[i], cols[i]
-            if math.isnan(r) or math.isnan(c):
-                out[i] = np.nan
-                continue
-            r = min(max(r, 0.0), h - 1.0)
-            c = min(max(c, 0.0), w - 1.0)
-            r0, c0 = int(r), int(c)  # (floor: both are at least 0 here)
-            fr, fc = r - r0, c - c0
-            r1, c1 = min(r0 + 1, h - 1), min(c0 + 1, w - 1)
-            top = (1.0 - fc) * img[r0, c0] + fc * img[r0, c1]
-            bottom = (1.0 - fc) * img[r1, c0] + fc * img[r1, c1]
-            out[i] = (1.0 - fr) * top + fr * bottom
-
-    _BILINEAR.append(kernel)
-    return kernel
+    return _compiled.bilinear
 
 
 def sample_profile(
@@ -601,49 +578,15 @@ def bone_centre(prof: np.ndarray, offs: np.ndarray, width: float) -> float | Non
     return None if math.isnan(x) else float(x)
 
 
-_BONE_CENTRE: list = []
-
-
 def bone_centre_kernel():
-    """:func:`bone_centre` compiled (numba, on first use), on the pairs of :func:`_edge_pairs`.
+    """:func:`bone_centre` compiled (:func:`xrayjoints._compiled.bone_centre`).
 
-    Called as ``kernel(prof, offs, il, ir, weight)``; NaN where no bone is seen.
+    Called as ``kernel(prof, offs, il, ir, weight)`` on the pairs of :func:`_edge_pairs`;
+    NaN where no bone is seen.
     """
-    if _BONE_CENTRE:
-        return _BONE_CENTRE[0]
-    import numba
+    from . import _compiled
 
-    @numba.njit(cache=False, nogil=True)
-    def peak(g, offs, i):  # sub-sample position of the maximum of g at i (parabola)
-        if 0 < i < g.shape[0] - 1:
-            a, b, c = g[i - 1], g[i], g[i + 1]
-            den = a - 2 * b + c
-            if den < 0:
-                return offs[i] + 0.5 * (a - c) / den * (offs[1] - offs[0])
-        return offs[i]
-
-    @numba.njit(cache=False, nogil=True)
-    def kernel(p, offs, il, ir, weight):
-        n = p.shape[0]
-        # smoothed (1-2-1) and differentiated in one pass; no edge in the two outermost samples
-        g = np.zeros(n)
-        for j in range(2, n - 2):
-            g[j] = 0.125 * (p[j + 2] - p[j - 2]) + 0.25 * (p[j + 1] - p[j - 1])
-        # the strongest pair of a rise and a fall a bone's width apart, wherever it lies in
-        # the window (a bone beside the axis too), nearer the axis preferred
-        best, k = 0.0, -1
-        for q in range(il.shape[0]):
-            rise, fall = g[il[q]], g[ir[q]]
-            if rise > 0 and fall < 0:
-                score = (rise - fall) * weight[q]
-                if score > best:
-                    best, k = score, q
-        if k < 0:
-            return np.nan
-        return 0.5 * (peak(g, offs, il[k]) + peak(-g, offs, ir[k]))
-
-    _BONE_CENTRE.append(kernel)
-    return kernel
+    return _compiled.bone_centre
 
 
 _PAIRS: dict[tuple[int, float, float, float], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}

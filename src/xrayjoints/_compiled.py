@@ -1,0 +1,170 @@
+"""The compiled loops of the measurement (numba), at module level so that numba caches them.
+
+numba compiles a function on its first call, in each new process: a few seconds for the axis
+tracker. A function defined at a module's top level with ``cache=True`` is compiled once and
+then loaded from numba's cache (``__pycache__`` beside this file; numba's user cache directory
+when that is not writable; or ``NUMBA_CACHE_DIR``). A function built inside another one (a
+closure) is compiled again in every process. The stages import this module when they first
+need it, so that reading a table does not import numba.
+
+- :func:`bilinear`: the loop of :func:`xrayjoints.joints.sample_image`;
+- :func:`bone_centre`: :func:`xrayjoints.joints.bone_centre` on its edge pairs;
+- :func:`sample_f32` and :func:`run_track`: the loop of :func:`xrayjoints.axes.track_axis`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+__all__ = ["bilinear", "bone_centre", "run_track", "sample_f32"]
+
+
+@numba.njit(cache=True, nogil=True)
+def bilinear(img, rows, cols, out):
+    """Bilinear samples of `img` at (`rows`, `cols`) into `out` (see ``sample_image``)."""
+    h, w = img.shape
+    for i in range(rows.shape[0]):
+        r, c = rows[i], cols[i]
+        if math.isnan(r) or math.isnan(c):
+            out[i] = np.nan
+            continue
+        r = min(max(r, 0.0), h - 1.0)
+        c = min(max(c, 0.0), w - 1.0)
+        r0, c0 = int(r), int(c)  # (floor: both are at least 0 here)
+        fr, fc = r - r0, c - c0
+        r1, c1 = min(r0 + 1, h - 1), min(c0 + 1, w - 1)
+        top = (1.0 - fc) * img[r0, c0] + fc * img[r0, c1]
+        bottom = (1.0 - fc) * img[r1, c0] + fc * img[r1, c1]
+        out[i] = (1.0 - fr) * top + fr * bottom
+
+
+@numba.njit(cache=True, nogil=True)
+def _peak(g, offs, i):
+    """Sub-sample position of the maximum of `g` at `i` (a parabola through three)."""
+    if 0 < i < g.shape[0] - 1:
+        a, b, c = g[i - 1], g[i], g[i + 1]
+        den = a - 2 * b + c
+        if den < 0:
+            return offs[i] + 0.5 * (a - c) / den * (offs[1] - offs[0])
+    return offs[i]
+
+
+@numba.njit(cache=True, nogil=True)
+def bone_centre(p, offs, il, ir, weight):
+    """The bone's middle on profile `p` from its edge pairs; NaN where no bone is seen."""
+    n = p.shape[0]
+    # smoothed (1-2-1) and differentiated in one pass; no edge in the two outermost samples
+    g = np.zeros(n)
+    for j in range(2, n - 2):
+        g[j] = 0.125 * (p[j + 2] - p[j - 2]) + 0.25 * (p[j + 1] - p[j - 1])
+    # the strongest pair of a rise and a fall a bone's width apart, wherever it lies in
+    # the window (a bone beside the axis too), nearer the axis preferred
+    best, k = 0.0, -1
+    for q in range(il.shape[0]):
+        rise, fall = g[il[q]], g[ir[q]]
+        if rise > 0 and fall < 0:
+            score = (rise - fall) * weight[q]
+            if score > best:
+                best, k = score, q
+    if k < 0:
+        return np.nan
+    return 0.5 * (_peak(g, offs, il[k]) + _peak(-g, offs, ir[k]))
+
+
+@numba.njit(cache=True, nogil=True)
+def sample_f32(img, r, c):
+    """One bilinear sample in float32, the border replicated (the tracker's)."""
+    # bilinear, the border replicated, in float32 (as OpenCV 5's remap; the tests compare
+    # it with scipy's)
+    h, w = img.shape
+    r32, c32 = np.float32(r), np.float32(c)
+    fr0, fc0 = math.floor(r32), math.floor(c32)
+    fr, fc = r32 - np.float32(fr0), c32 - np.float32(fc0)
+    ir, ic = int(fr0), int(fc0)
+    one = np.float32(1.0)
+    r0, r1 = min(max(ir, 0), h - 1), min(max(ir + 1, 0), h - 1)
+    c0, c1 = min(max(ic, 0), w - 1), min(max(ic + 1, 0), w - 1)
+    top = img[r0, c0] * (one - fc) + img[r0, c1] * fc
+    bottom = img[r1, c0] * (one - fc) + img[r1, c1] * fc
+    return top * (one - fr) + bottom * fr
+
+
+@numba.njit(cache=True, nogil=True)
+def run_track(img, pr, pc, dr, dc, width, step, n_steps, guide, offs, il, ir, wt, lim, out, state):
+    """Track one digit's axis from (`pr`, `pc`) along (`dr`, `dc`) into `out`.
+
+    Returns the number of points; `state` gets the last point and direction, and 1.0 at
+    index 4 when the track left the image. See :func:`xrayjoints.axes.track_axis`.
+    """
+    h, w = img.shape
+    n_off = offs.shape[0]
+    prof = np.zeros(n_off)
+    ng = guide.shape[0]
+    guided = ng > 0
+    g_at = 0
+    run = 0
+    out[0, 0], out[0, 1] = pr, pc
+    count = 1
+    for _ in range(n_steps):
+        qr, qc = pr + step * dr, pc + step * dc
+        if not (0 <= qr <= h - 1 and 0 <= qc <= w - 1):
+            state[4] = 1.0  # (it left the image)
+            break
+        nr, nc = -dc, dr
+        # how far the track is from the digit's midline, as far as that is known
+        off = 0.0
+        if guided:
+            best, kbest = np.inf, 0
+            for k in range(g_at, min(g_at + 24, ng)):
+                d2 = (guide[k, 0] - qr) ** 2 + (guide[k, 1] - qc) ** 2
+                if d2 < best:
+                    best, kbest = d2, k
+            g_at = kbest
+            if g_at >= ng - 1:
+                guided = False
+            else:
+                off = (qr - guide[g_at, 0]) * nr + (qc - guide[g_at, 1]) * nc
+        # three parallel profiles across the axis, a step apart along it, summed
+        for j in range(n_off):
+            ra, ca = qr + offs[j] * nr, qc + offs[j] * nc
+            v = sample_f32(img, ra - step * dr, ca - step * dc) + sample_f32(img, ra, ca)
+            prof[j] = v + sample_f32(img, ra + step * dr, ca + step * dc)
+        shift = bone_centre(prof, offs, il, ir, wt)  # the bone's middle (joints.bone_centre)
+        if math.isnan(shift):
+            # no clear bone edges (the pulp, a joint): the centre of brightness
+            total, moment = 0.0, 0.0
+            rise = (prof[n_off - 1] - prof[0]) / (n_off - 1)
+            for j in range(n_off):  # (the base line from end to end, as np.linspace)
+                base = j * rise + prof[0] if j < n_off - 1 else prof[n_off - 1]
+                if abs(offs[j]) <= 0.35 * width and prof[j] > base:
+                    wgt = (prof[j] - base) ** 2
+                    total += wgt
+                    moment += wgt * offs[j]
+            shift = moment / total if total > 1e-12 else 0.0
+        # only a small sideways step (slope 0.2): a neighbouring bone must not capture
+        # the track; but a bone seen steadily to one side (a curved digit) is followed
+        # faster
+        if abs(shift) > 0.12 * width and (shift > 0) == (run > 0):
+            run += 1 if shift > 0 else -1
+        else:
+            run = (1 if shift > 0 else -1) if abs(shift) > 0.12 * width else 0
+        cap = (0.5 if abs(run) >= 3 else 0.2) * step
+        side = min(max(0.5 * shift, -cap), cap)
+        qr, qc = qr + side * nr, qc + side * nc
+        if guided and abs(off + side) > lim:  # the bones lie in the digit's middle
+            pull = off + side - (lim if off + side > 0 else -lim)
+            qr, qc = qr - pull * nr, qc - pull * nc
+        mr, mc = qr - pr, qc - pc
+        nm = math.sqrt(mr * mr + mc * mc)
+        if nm > 1e-9:
+            dr, dc = 0.85 * dr + 0.15 * mr / nm, 0.85 * dc + 0.15 * mc / nm
+            norm = math.sqrt(dr * dr + dc * dc)
+            dr, dc = dr / norm, dc / norm
+        pr, pc = qr, qc
+        out[count, 0], out[count, 1] = pr, pc
+        count += 1
+    state[0], state[1], state[2], state[3] = pr, pc, dr, dc
+    return count
