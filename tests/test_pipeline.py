@@ -591,7 +591,8 @@ class TestAxes:
         np.testing.assert_array_equal(sample_image(img, [0.0, 2.0], [1.0, 3.0]), [1, 11])
 
     def test_compiled_loops_load_from_numbas_cache(self, tmp_path):
-        """A second process loads the tracker's and the sampler's loops instead of compiling."""
+        """A second process loads the tracker's and the sampler's loops instead of compiling
+        them; where numba has no cache directory, they are compiled in each process."""
         import os
         import subprocess
         import sys
@@ -604,18 +605,24 @@ class TestAxes:
             "img = np.zeros((40, 40), np.float32)\n"
             "img[:, 15:25] = 1\n"
             "track_axis(img, np.array([5.0, 20.0]), np.array([1.0, 0.0]), 10.0, length=20.0)\n"
-            "sample_image(img, [1.5], [2.5])\n"
+            "assert sample_image(img, [1.5], [14.5])[0] == 0.5\n"
             "print(sum(sum(getattr(_compiled, f).stats.cache_hits.values())"
             " for f in ('run_track', 'bilinear')))\n"
         )
-        env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
-        runs = [
-            subprocess.run(
-                [sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True
+
+        def run(**env):
+            return subprocess.run(
+                [sys.executable, "-c", script],
+                env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path), **env},
+                capture_output=True,
+                text=True,
+                check=True,
             ).stdout.split()[-1]
-            for _ in range(2)
-        ]
-        assert runs == ["0", "2"]  # (the tracker calls bone_centre inside its own code)
+
+        # (the tracker calls bone_centre inside its own code: two functions are loaded)
+        assert [run(), run()] == ["0", "2"]
+        # (a locator that never applies: as on a read-only install without a home directory)
+        assert run(NUMBA_CACHE_LOCATOR_CLASSES="ZipCacheLocator") == "0"
 
     @given(st.integers(0, 2**32 - 1))
     @settings(max_examples=10, deadline=None)

@@ -4,8 +4,9 @@ numba compiles a function on its first call, in each new process: a few seconds 
 tracker. A function defined at a module's top level with ``cache=True`` is compiled once and
 then loaded from numba's cache (``__pycache__`` beside this file; numba's user cache directory
 when that is not writable; or ``NUMBA_CACHE_DIR``). A function built inside another one (a
-closure) is compiled again in every process. The stages import this module when they first
-need it, so that reading a table does not import numba.
+closure) is compiled again in every process. Where numba finds no cache directory it can
+write to, the loops are compiled in each process, as before. The stages import this module
+when they first need it, so that reading a table does not import numba.
 
 - :func:`bilinear`: the loop of :func:`xrayjoints.joints.sample_image`;
 - :func:`bone_centre`: :func:`xrayjoints.joints.bone_centre` on its edge pairs;
@@ -22,7 +23,15 @@ import numpy as np
 __all__ = ["bilinear", "bone_centre", "run_track", "sample_f32"]
 
 
-@numba.njit(cache=True, nogil=True)
+def _jit(fn):
+    """``numba.njit(cache=True, nogil=True)``, or without the cache where numba has none."""
+    try:
+        return numba.njit(cache=True, nogil=True)(fn)
+    except RuntimeError:  # ("cannot cache function ...: no locator available"): read-only
+        return numba.njit(nogil=True)(fn)
+
+
+@_jit
 def bilinear(img, rows, cols, out):
     """Bilinear samples of `img` at (`rows`, `cols`) into `out` (see ``sample_image``)."""
     h, w = img.shape
@@ -41,7 +50,7 @@ def bilinear(img, rows, cols, out):
         out[i] = (1.0 - fr) * top + fr * bottom
 
 
-@numba.njit(cache=True, nogil=True)
+@_jit
 def _peak(g, offs, i):
     """Sub-sample position of the maximum of `g` at `i` (a parabola through three)."""
     if 0 < i < g.shape[0] - 1:
@@ -52,7 +61,7 @@ def _peak(g, offs, i):
     return offs[i]
 
 
-@numba.njit(cache=True, nogil=True)
+@_jit
 def bone_centre(p, offs, il, ir, weight):
     """The bone's middle on profile `p` from its edge pairs; NaN where no bone is seen."""
     n = p.shape[0]
@@ -74,7 +83,7 @@ def bone_centre(p, offs, il, ir, weight):
     return 0.5 * (_peak(g, offs, il[k]) + _peak(-g, offs, ir[k]))
 
 
-@numba.njit(cache=True, nogil=True)
+@_jit
 def sample_f32(img, r, c):
     """One bilinear sample in float32, the border replicated (the tracker's)."""
     # bilinear, the border replicated, in float32 (as OpenCV 5's remap; the tests compare
@@ -92,7 +101,7 @@ def sample_f32(img, r, c):
     return top * (one - fr) + bottom * fr
 
 
-@numba.njit(cache=True, nogil=True)
+@_jit
 def run_track(img, pr, pc, dr, dc, width, step, n_steps, guide, offs, il, ir, wt, lim, out, state):
     """Track one digit's axis from (`pr`, `pc`) along (`dr`, `dc`) into `out`.
 
