@@ -1674,6 +1674,89 @@ class TestMeasure:
 
         assert film_region(to_work(phantom.pixels)[0]) is None
 
+    @staticmethod
+    def _turned_film(pixels: np.ndarray, angle: float) -> tuple[np.ndarray, np.ndarray]:
+        """The image as a film with a bright frame, wider at its corners, turned by `angle` on
+        a black ground 1.5 times its size; and the affine map of its points."""
+        import cv2
+
+        film = np.asarray(pixels, np.float32).copy()
+        h, w = film.shape
+        b, k = round(0.005 * h), round(0.0375 * h)  # the frame's width, a corner's size
+        for edge in (np.s_[:b, :], np.s_[-b:, :], np.s_[:, :b], np.s_[:, -b:]):
+            film[edge] = 0.85
+        yy, xx = np.mgrid[:k, :k]
+        for r0, c0 in ((0, 0), (0, w - k), (h - k, 0), (h - k, w - k)):
+            rr, cc = (yy if r0 == 0 else k - 1 - yy), (xx if c0 == 0 else k - 1 - xx)
+            film[r0 : r0 + k, c0 : c0 + k][rr + cc < 0.6 * k] = 0.85  # a triangle in the corner
+        big = np.zeros((int(1.5 * h), int(1.5 * w)), np.float32)
+        y0, x0 = (big.shape[0] - h) // 2, (big.shape[1] - w) // 2
+        big[y0 : y0 + h, x0 : x0 + w] = film
+        turn = cv2.getRotationMatrix2D((big.shape[1] / 2, big.shape[0] / 2), angle, 1.0)
+        turned = cv2.warpAffine(big, turn, big.shape[::-1], flags=cv2.INTER_LINEAR)
+        m = turn.copy()  # (from the image's own points: shifted onto the ground, then turned)
+        m[:, 2] += turn[:, :2] @ [x0, y0]
+        return turned, m
+
+    def test_a_turned_films_corners_give_no_fingertips(self, phantom, monkeypatch):
+        """The bright triangles where a turned film's frame turns its corners are left out of
+        the digits' mask: no tip candidate lies at a corner, and the hand is measured."""
+        import xrayjoints.hand as H
+        from xrayjoints.axes import find_tips
+
+        img, m = self._turned_film(phantom.pixels, 30.0)
+        lm = phantom.landmarks
+        truth = lm.assign(
+            x=m[0, 0] * lm.x + m[0, 1] * lm.y + m[0, 2],
+            y=m[1, 0] * lm.x + m[1, 1] * lm.y + m[1, 2],
+            image="a",
+        )
+
+        def nearest_tip_to_a_corner() -> float:
+            hm = H.digit_mask(img)
+            assert hm.corners is not None and len(hm.corners) == 4
+            tips = np.array([c.tip for c in find_tips(hm)])
+            return float(np.min(np.hypot(*(tips[:, None] - hm.corners[None]).transpose(2, 0, 1))))
+
+        assert nearest_tip_to_a_corner() > 0.05 * 512
+        got = measure(Radiograph(img, phantom.spacing_mm, None, {}))
+        err, pres = landmark_errors(got.landmarks_table("a"), truth, {"a": phantom.spacing_mm})
+        assert (err.error_mm <= 2).sum() / pres.in_manual.sum() > 0.9
+        monkeypatch.setattr(H, "CORNER_BLOB", 0.0)  # (nothing is small enough to go)
+        assert nearest_tip_to_a_corner() < 0.03 * 512
+
+    def test_film_corners_of_a_turned_rectangle_and_none_of_a_disk(self):
+        import cv2
+
+        from xrayjoints.hand import film_corners
+
+        box = cv2.boxPoints(((200.0, 150.0), (220.0, 150.0), 25.0))  # (x, y) corners
+        film = np.zeros((300, 400), np.uint8)
+        cv2.fillPoly(film, [np.round(box).astype(np.int32)], 1)
+        found = film_corners(film.astype(bool))
+        assert found is not None and found.shape == (4, 2)
+        # each true corner (row, col) has a found one within two pixels
+        d = np.hypot(*(box[:, None, ::-1] - found[None]).transpose(2, 0, 1))
+        assert d.min(axis=1).max() <= 2.0
+        disk = np.zeros((300, 400), np.uint8)
+        cv2.circle(disk, (200, 150), 100, 1, -1)
+        assert film_corners(disk.astype(bool)) is None
+
+    def test_corner_blobs_are_the_small_parts_near_a_corner(self):
+        from xrayjoints.hand import corner_blobs
+
+        mask = np.zeros((400, 400), bool)
+        mask[150:350, 100:300] = True  # the hand
+        mask[20:150, 180:200] = True  # its finger, reaching for the corner at (0, 200)
+        mask[370:395, 5:30] = True  # a blob in the corner at (399, 0)
+        mask[200:220, 360:380] = True  # a marker far from every corner
+        # (row, col); the finger's tip lies at the first
+        corners = np.array([[10.0, 190.0], [0.0, 399.0], [399.0, 399.0], [399.0, 0.0]])
+        gone = corner_blobs(mask, corners)
+        expected = np.zeros_like(mask)
+        expected[370:395, 5:30] = True
+        np.testing.assert_array_equal(gone, expected)
+
     def test_fingertips_in_the_open(self, measured, phantom):
         """Axes that start beyond the skin read as in the open; started in the palm, they do not."""
         from copy import deepcopy

@@ -26,7 +26,9 @@ __all__ = [
     "HandMask",
     "border_band",
     "border_strips",
+    "corner_blobs",
     "digit_mask",
+    "film_corners",
     "film_region",
     "line_strips",
     "straight_edges",
@@ -57,6 +59,9 @@ class HandMask:
         Top-hat level that separates soft tissue from background.
     given : bool
         Whether that level was given by the caller (not from the image's statistics).
+    corners : ndarray of float, shape (4, 2), or None
+        (row, col) of the corners of a film that lies inside the image on a darker
+        surround (:func:`film_corners`); None when no such film was seen.
     """
 
     scale: float
@@ -65,6 +70,7 @@ class HandMask:
     mask: npt.NDArray[np.bool_]
     threshold: float
     given: bool = False
+    corners: npt.NDArray[np.float64] | None = None
 
 
 def to_work(
@@ -131,6 +137,61 @@ def film_region(work: npt.NDArray[np.floating]) -> npt.NDArray[np.bool_] | None:
     if float(stats[big, cv2.CC_STAT_AREA]) / max(float(film.sum()), 1.0) < FILM_SOLIDITY:
         return None  # a hand's outline on the ground, not a film's edge
     return film.astype(bool)
+
+
+def film_corners(film: npt.NDArray[np.bool_]) -> npt.NDArray[np.float64] | None:
+    """The four corners, (row, col), of a film's outline (:func:`film_region`).
+
+    The outline simplified to within 2 % of its length (``cv2.approxPolyDP``);
+    None unless that leaves a quadrilateral (a film cut by the image's edge, or
+    not a rectangle, has no four corners of its own).
+    """
+    contours, _ = cv2.findContours(
+        film.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE
+    )
+    if not contours:
+        return None
+    outline = max(contours, key=cv2.contourArea)
+    poly = cv2.approxPolyDP(outline, 0.02 * cv2.arcLength(outline, True), True)
+    if len(poly) != 4:
+        return None
+    return poly[:, 0, ::-1].astype(float)
+
+
+#: A film's corner blobs: mask components within this share of the working image's long side of
+#: a film's corner ...
+CORNER_REACH = 0.08
+#: ... and smaller than this share of the mask's largest component.
+CORNER_BLOB = 0.1
+
+
+def corner_blobs(
+    mask: npt.NDArray[np.bool_], corners: npt.NDArray[np.floating]
+) -> npt.NDArray[np.bool_]:
+    """The small parts of a mask at a film's corners.
+
+    Where a film's frame turns a corner inside the image (a film scanned askew,
+    or small on a large detector), its two edges leave a bright triangle as
+    narrow as a finger: a "fingertip" for the tip finder, though no straight
+    edge (:func:`line_strips`) is left of it. What comes within
+    :data:`CORNER_REACH` of a corner and is smaller than :data:`CORNER_BLOB` of
+    the mask's largest part goes; a finger that reaches the corner stays with
+    its hand.
+    """
+    out = np.zeros(mask.shape, bool)
+    n_lab, lab, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    if n_lab < 3:
+        return out
+    near = np.zeros(mask.shape, np.uint8)
+    reach = max(1, round(CORNER_REACH * max(mask.shape)))
+    for r, c in np.round(np.asarray(corners)).astype(int):
+        cv2.circle(near, (int(c), int(r)), reach, 1, -1)
+    areas = stats[:, cv2.CC_STAT_AREA]
+    touched = np.unique(lab[(near > 0) & mask])
+    small = touched[(touched > 0) & (areas[touched] < CORNER_BLOB * areas[1:].max())]
+    if len(small):
+        out = np.isin(lab, small)
+    return out
 
 
 #: A strip along one side of the image (a film or collimation edge, a little tilted) is at most
@@ -451,7 +512,8 @@ def digit_mask(
         The top-hat level that separates the digits from the ground. Default:
         from the top-hat's statistics over the whole image (median + 6 MAD,
         at least a fifth of Otsu's level), and, for a film inside a dark
-        surround (:func:`film_region`), at least half its texture's level.
+        surround (:func:`film_region`), at least half its texture's level; the
+        small blobs at that film's corners are then left out too (:func:`corner_blobs`).
     like : HandMask, optional
         With a `threshold`: a mask of the same `pixels` (the same `long_side`
         and `log_scale`) whose top-hat is taken at that level instead (the
@@ -463,7 +525,7 @@ def digit_mask(
     HandMask
     """
     if like is not None and threshold is not None:
-        return _masked(like.scale, like.work, like.tophat, threshold, True)
+        return _masked(like.scale, like.work, like.tophat, threshold, True, like.corners)
     work, scale = to_work(pixels, long_side)
     smooth = cv2.GaussianBlur(work, (0, 0), 1.0)
     if log_scale:
@@ -477,6 +539,7 @@ def digit_mask(
     opened = cv2.resize(opened, (work.shape[1], work.shape[0]), interpolation=cv2.INTER_LINEAR)
     tophat = np.clip(smooth - opened, 0, None)
     given = threshold is not None
+    corners = None
     if threshold is None:
         # background of the top-hat: near zero, its spread is the noise
         med, mad = _median_mad(tophat)
@@ -498,7 +561,8 @@ def digit_mask(
         if film is not None and film.mean() > 0.15:
             med_f, mad_f = _median_mad(tophat[film])
             threshold = max(threshold, FILM_SHARE * (med_f + 2.0 * mad_f))
-    return _masked(scale, work, tophat, threshold, given)
+            corners = film_corners(film)
+    return _masked(scale, work, tophat, threshold, given, corners)
 
 
 def _masked(
@@ -507,8 +571,12 @@ def _masked(
     tophat: npt.NDArray[np.float32],
     threshold: float,
     given: bool,
+    corners: npt.NDArray[np.float64] | None = None,
 ) -> HandMask:
-    """The digits' mask: the top-hat above `threshold`, cleaned (see :func:`digit_mask`)."""
+    """The digits' mask: the top-hat above `threshold`, cleaned (see :func:`digit_mask`).
+
+    With a film's `corners`, the blobs at them go too (:func:`corner_blobs`).
+    """
     n = max(work.shape)
     mask = (tophat > threshold).astype(np.uint8)
     # drop what is thinner than a finger: film edges, letter strokes, noise
@@ -540,4 +608,7 @@ def _masked(
     holes = np.setdiff1d(small, border)
     if len(holes):
         mask[np.isin(lab, holes)] = 1
-    return HandMask(scale, work, tophat, mask.astype(bool), threshold, given)
+    mask = mask.astype(bool)
+    if corners is not None:
+        mask[corner_blobs(mask, corners)] = False
+    return HandMask(scale, work, tophat, mask, threshold, given, corners)
