@@ -143,8 +143,8 @@ def film_corners(film: npt.NDArray[np.bool_]) -> npt.NDArray[np.float64] | None:
     """The four corners, (row, col), of a film's outline (:func:`film_region`).
 
     The outline simplified to within 2 % of its length (``cv2.approxPolyDP``);
-    None unless that leaves a quadrilateral (a film cut by the image's edge, or
-    not a rectangle, has no four corners of its own).
+    None unless that leaves a quadrilateral (a film cut off by the image's edge
+    mostly leaves more corners, a shape that is no rectangle other numbers).
     """
     contours, _ = cv2.findContours(
         film.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE
