@@ -1777,6 +1777,33 @@ class TestMeasure:
             _tips_in_the_open(measured, px)
         )
 
+    @pytest.mark.parametrize("finger", ["thumb", "index", "ring"])
+    def test_a_finger_whose_axis_starts_in_the_palm_is_flagged(self, measured, phantom, finger):
+        """A finger whose axis starts inside the hand gets a ``tip-in-tissue`` warning; the
+        others, and a thumb (whose tip lies over soft tissue in many views), do not."""
+        from copy import deepcopy
+
+        from xrayjoints.measure import _tips_in_tissue
+
+        px = np.asarray(phantom.pixels, np.float32)
+        assert not any(i.code == "tip-in-tissue" for i in measured.issues)
+        assert _tips_in_tissue(measured, px) == []
+        moved = deepcopy(measured)
+        mcp = next(lm for lm in moved.landmarks if lm.finger == finger and lm.name == "MCP")
+        moved.axes[finger].points[0] = (mcp.y, mcp.x)
+        flagged = [
+            i.message.split("'s ")[0].removeprefix("the ") for i in _tips_in_tissue(moved, px)
+        ]
+        assert flagged == ([] if finger == "thumb" else [finger])
+
+    def test_two_fingers_that_touch_along_their_length_are_flagged(self):
+        """Realistic phantom 31038: index and middle touch along their whole length, and an end
+        in the palm is taken for the index. Its landmarks are wrong; the warning says so."""
+        ph = make_phantom(31038, preset="realistic")
+        m = measure(Radiograph(ph.pixels, ph.spacing_mm, None, {}))
+        codes = [(i.code, i.message.split("'s ")[0]) for i in m.issues]
+        assert ("tip-in-tissue", "the index") in codes
+
     def test_tips_in_the_open_skip_axes_that_start_beyond_the_image(self, measured, phantom):
         """Hard phantom 7022 as a negative: two axes started above the image, where the
         clipped sample fell on a bright film border, and the right reading looked wrong."""

@@ -248,7 +248,8 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
     to the dark end, is compared with the image read as a negative, inverted and
     read as a positive is, second readings and all (kept with an ``inverted``
     warning when that is the better reading); an image skewed to the bright
-    end, as radiographs are, never is.
+    end, as radiographs are, never is. A finger whose axis starts inside the
+    hand gets a ``tip-in-tissue`` warning (:func:`_tips_in_tissue`).
 
     Parameters
     ----------
@@ -270,7 +271,9 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
     if pixels.ndim != 2 or min(pixels.shape) < 32:
         raise NoHandFoundError(f"the image is too small to hold a hand ({pixels.shape})")
     skew = _skewness(pixels)  # (once: every reading below asks for it)
-    return _measure_readings(radiograph, pixels, params, skew)
+    result = _measure_readings(radiograph, pixels, params, skew)
+    result.issues += _tips_in_tissue(result, pixels)
+    return result
 
 
 def _measure_readings(
@@ -425,20 +428,18 @@ def _sureness(m: Measurement) -> float:
     return float(np.mean([lm.confidence for lm in m.landmarks])) if m.landmarks else 0.0
 
 
-def _tips_in_the_open(m: Measurement, pixels: np.ndarray) -> float:
-    """How bright it is just beyond the fingertips, relative to their tufts (0: background).
+def _open_ratios(m: Measurement, pixels: np.ndarray) -> dict[str, float]:
+    """How bright it is just beyond each fingertip, relative to its tuft (0: background).
 
-    A fingertip ends in the open: the axis starts in the background, about
-    half a width beyond the skin. A reading whose "fingertips" lie in the palm
-    (the ends of metacarpals taken for digits) starts its axes in soft tissue.
-    The mean over the digits (those whose TIP and axis start are in the picture) of
-    (beyond - ground) / (tuft - ground), with the image's 5th percentile as
-    ground (of the image as read: inverted for a negative).
+    Per digit whose TIP and axis start are in the picture: (beyond - ground) /
+    (tuft - ground), "beyond" where its axis starts (about half a width beyond
+    the skin), with the image's 5th percentile as ground (of the image as read:
+    inverted for a negative).
     """
     if m.inverted:
         pixels = 1.0 - pixels
     ground = _percentile(pixels[::8, ::8], 5)  # (a sparse sample: this runs always)
-    ratios = []
+    ratios = {}
     for finger, axis in m.axes.items():
         tuft = next((lm for lm in m.landmarks if lm.finger == finger and lm.name == "TUFT"), None)
         # (nothing to see where the axis starts beyond the image, or for a digit cut by its
@@ -452,8 +453,53 @@ def _tips_in_the_open(m: Measurement, pixels: np.ndarray) -> float:
         ty = int(np.clip(round(tuft.y), 0, pixels.shape[0] - 1))
         tx = int(np.clip(round(tuft.x), 0, pixels.shape[1] - 1))
         inside = float(pixels[ty, tx]) - ground
-        ratios.append((float(pixels[r, c]) - ground) / max(inside, 1e-3))
+        ratios[finger] = (float(pixels[r, c]) - ground) / max(inside, 1e-3)
+    return ratios
+
+
+def _tips_in_the_open(m: Measurement, pixels: np.ndarray) -> float:
+    """How bright it is just beyond the fingertips, relative to their tufts (0: background).
+
+    A fingertip ends in the open: the axis starts in the background, about
+    half a width beyond the skin. A reading whose "fingertips" lie in the palm
+    (the ends of metacarpals taken for digits) starts its axes in soft tissue.
+    The mean of :func:`_open_ratios` over the digits (1.0 without any).
+    """
+    ratios = list(_open_ratios(m, pixels).values())
     return float(np.mean(ratios)) if ratios else 1.0
+
+
+#: A finger's tip is in tissue when beyond it is brighter, by this share of its tuft over the
+#: ground, than beyond the hand's other digits (:func:`_open_ratios`; as stored, the 23 real
+#: films' fingers stay within 0.2 of their hand's; a palm's end taken for a finger is 0.4-0.8).
+TIP_IN_TISSUE = 0.3
+
+
+def _tips_in_tissue(m: Measurement, pixels: np.ndarray) -> list[Issue]:
+    """A ``tip-in-tissue`` warning for each finger whose tip does not end in the open.
+
+    Its axis then starts inside the hand (the palm between two digits, a neighbour's side):
+    the "finger" may be something else (two fingers that touch along their length leave one
+    of them without a tip of its own). The thumb is left out: its tip lies over the soft
+    tissue of the hand in many views. The warning marks the finger for a look at the
+    overlay; it does not count as a doubt of the reading (:func:`_doubts`).
+    """
+    ratios = _open_ratios(m, pixels)
+    out = []
+    for finger, ratio in ratios.items():
+        others = [v for f, v in ratios.items() if f != finger]
+        if finger == "thumb" or not others:
+            continue
+        if ratio - float(np.median(others)) > TIP_IN_TISSUE:
+            out.append(
+                Issue(
+                    "warning",
+                    "tip-in-tissue",
+                    f"the {finger}'s tip does not end in the open (its axis starts inside the "
+                    "hand); check the overlay",
+                )
+            )
+    return out
 
 
 def _measure_once(
