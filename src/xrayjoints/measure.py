@@ -428,13 +428,14 @@ def _sureness(m: Measurement) -> float:
     return float(np.mean([lm.confidence for lm in m.landmarks])) if m.landmarks else 0.0
 
 
-def _open_ratios(m: Measurement, pixels: np.ndarray) -> dict[str, float]:
+def _open_ratios(m: Measurement, pixels: np.ndarray, *, half: int = 0) -> dict[str, float]:
     """How bright it is just beyond each fingertip, relative to its tuft (0: background).
 
     Per digit whose TIP and axis start are in the picture: (beyond - ground) /
     (tuft - ground), "beyond" where its axis starts (about half a width beyond
     the skin), with the image's 5th percentile as ground (of the image as read:
-    inverted for a negative).
+    inverted for a negative). Each of the two is one pixel's value or, with
+    `half`, the mean of the square of ``2 * half + 1`` pixels around it.
     """
     if m.inverted:
         pixels = 1.0 - pixels
@@ -452,8 +453,16 @@ def _open_ratios(m: Measurement, pixels: np.ndarray) -> dict[str, float]:
             continue
         ty = int(np.clip(round(tuft.y), 0, pixels.shape[0] - 1))
         tx = int(np.clip(round(tuft.x), 0, pixels.shape[1] - 1))
-        inside = float(pixels[ty, tx]) - ground
-        ratios[finger] = (float(pixels[r, c]) - ground) / max(inside, 1e-3)
+        if half:
+            tuft_v = float(
+                pixels[max(0, ty - half) : ty + half + 1, max(0, tx - half) : tx + half + 1].mean()
+            )
+            beyond = float(
+                pixels[max(0, r - half) : r + half + 1, max(0, c - half) : c + half + 1].mean()
+            )
+        else:
+            tuft_v, beyond = float(pixels[ty, tx]), float(pixels[r, c])
+        ratios[finger] = (beyond - ground) / max(tuft_v - ground, 1e-3)
     return ratios
 
 
@@ -470,13 +479,21 @@ def _tips_in_the_open(m: Measurement, pixels: np.ndarray) -> float:
 
 
 #: A finger's tip is in tissue when beyond it is brighter, by this share of its tuft over the
-#: ground, than beyond the hand's other digits (:func:`_open_ratios`; as stored, the 23 real
-#: films' fingers stay within 0.2 of their hand's; a palm's end taken for a finger is 0.4-0.8).
+#: ground, than beyond the hand's other digits (:func:`_open_ratios`). On the 23 real films as
+#: stored, no finger is more than 0.2 above its hand's; ends in the palm taken for a finger on
+#: the phantoms are 0.3-0.8 above.
 TIP_IN_TISSUE = 0.3
+#: ... both brightnesses the mean of a square this many pixels each way from the point (one pixel
+#: of a noisy film is not enough: on a faded copy of the real films it flagged 12 fingers measured
+#: within 9 % of their length).
+TIP_WINDOW = 3
 
 
 def _tips_in_tissue(m: Measurement, pixels: np.ndarray) -> list[Issue]:
     """A ``tip-in-tissue`` warning for each finger whose tip does not end in the open.
+
+    That is, :func:`_open_ratios` (over :data:`TIP_WINDOW`) is more than
+    :data:`TIP_IN_TISSUE` above the median of the hand's other digits'.
 
     Its axis then starts inside the hand (the palm between two digits, a neighbour's side):
     the "finger" may be something else (two fingers that touch along their length leave one
@@ -484,7 +501,7 @@ def _tips_in_tissue(m: Measurement, pixels: np.ndarray) -> list[Issue]:
     tissue of the hand in many views. The warning marks the finger for a look at the
     overlay; it does not count as a doubt of the reading (:func:`_doubts`).
     """
-    ratios = _open_ratios(m, pixels)
+    ratios = _open_ratios(m, pixels, half=TIP_WINDOW)
     out = []
     for finger, ratio in ratios.items():
         others = [v for f, v in ratios.items() if f != finger]
