@@ -18,6 +18,7 @@ against ``TUFT``. CMC (optional in SCHEMA) has its own row and is left out of ``
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import time
 import warnings
@@ -33,14 +34,26 @@ from xrayjoints.measure import measure
 from xrayjoints.synth import make_phantom
 
 SCORED = ("MCP", "PIP", "DIP", "IP", "TUFT", "TIP")
+#: A finger is measured grossly wrong when a landmark (CMC aside) is off by more than this
+#: (phantoms, mm) ...
+GROSS_MM = 6.0
+#: ... or this share of its MCP->TUFT length (real films).
+GROSS_PCT = 15.0
 OPTIONAL = ("CMC",)  # reported on its own row and in "all+CMC"
 #: The shared real radiographs, beside the project's checkout.
 REAL_DEFAULT = str(Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real")
 
 
-def measure_table(images: dict[str, object]) -> pd.DataFrame:
-    """Landmarks of every image (a failed one is reported on stderr and left out)."""
-    parts = []
+#: A warning names its finger as "the index ...", "the ring's ...".
+_NAMED = re.compile(r"\bthe (thumb|index|middle|ring|little)\b")
+
+
+def measure_table(images: dict[str, object]) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Landmarks of every image, and the warnings that name a finger (image, finger, code).
+
+    A failed image is reported on stderr and left out.
+    """
+    parts, flags = [], []
     for key, rg in images.items():
         try:
             with warnings.catch_warnings():
@@ -50,11 +63,46 @@ def measure_table(images: dict[str, object]) -> pd.DataFrame:
             print(f"  {key}: {exc}", file=sys.stderr)
             continue
         parts.append(m.landmarks_table(key))
-    return (
+        for issue in m.issues:
+            hit = _NAMED.search(issue.message)
+            if issue.level == "warning" and hit:
+                flags.append({"image": key, "finger": hit.group(1), "code": issue.code})
+    table = (
         pd.concat(parts, ignore_index=True)
         if parts
         else pd.DataFrame(columns=["image", "finger", "landmark", "x", "y"])
     )
+    return table, pd.DataFrame(flags, columns=["image", "finger", "code"])
+
+
+def _warned(
+    name: str, err: pd.DataFrame, presence: pd.DataFrame, flags: pd.DataFrame, gross
+) -> None:
+    """Print how the fingers' warnings match the fingers measured grossly wrong.
+
+    A finger is grossly wrong when one of its landmarks (CMC aside) is missing or off by more
+    than `gross` (a function of the error rows giving True where they are). Per warning code:
+    how many fingers carry it and how many of those are grossly wrong; and how many grossly
+    wrong fingers carry no warning at all.
+    """
+    p = presence[presence.in_manual & (presence.landmark != "CMC")]
+    e = err[err.landmark != "CMC"]
+    fingers = p[["image", "finger"]].drop_duplicates()
+    n_found = e.groupby(["image", "finger"]).size()
+    n_manual = p.groupby(["image", "finger"]).size()
+    off = e[gross(e)].groupby(["image", "finger"]).size()
+    bad = {k for k in n_manual.index if n_found.get(k, 0) < n_manual[k] or off.get(k, 0) > 0}
+    rows = []
+    for code, g in flags.groupby("code"):
+        keys = set(zip(g.image, g.finger, strict=True))
+        rows.append({"warning": code, "fingers": len(keys), "grossly_wrong": len(keys & bad)})
+    warned = set(zip(flags.image, flags.finger, strict=True))
+    print(
+        f"  {name}: {len(bad)} of {len(fingers)} fingers grossly wrong, "
+        f"{len(bad - warned)} of them without a warning"
+    )
+    if rows:
+        print(pd.DataFrame(rows).to_string(index=False))
 
 
 def _report(
@@ -111,13 +159,19 @@ def bench_real(root: Path) -> list[pd.DataFrame]:
         )
         images = {k: load_radiograph(base / "images" / k) for k in sorted(manual.image.unique())}
         t0 = time.perf_counter()
-        det = measure_table(images)
+        det, flags = measure_table(images)
         dt = time.perf_counter() - t0
         err, presence = landmark_errors(det, manual, spacing)
         rel = _finger_length(manual)
         rep = _report(name, err, presence, mm=bool(spacing), rel=rel)
         print(f"\n== {name}: {len(images)} images, {dt / len(images):.2f} s/image ==")
         print(rep.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+
+        def gross(e: pd.DataFrame, rel: pd.Series = rel) -> np.ndarray:
+            length = e.set_index(["image", "finger"]).index.map(rel).to_numpy(float)
+            return (100 * e.error_px.to_numpy(float) / length) > GROSS_PCT
+
+        _warned(f"{name}, beyond {GROSS_PCT:g} % of the length", err, presence, flags, gross)
         out.append(rep)
     return out
 
@@ -135,11 +189,18 @@ def bench_phantoms(n: int, seed: int) -> list[pd.DataFrame]:
             truth.append(ph.landmarks.assign(image=key))
             spacing[key] = ph.spacing_mm
         manual = pd.concat(truth, ignore_index=True)
-        det = measure_table(images)
+        det, flags = measure_table(images)
         err, presence = landmark_errors(det, manual, spacing)
         rep = _report(f"phantom-{preset}", err, presence, mm=True, rel=None)
         print(f"\n== phantoms, {preset}: {n} images (seeds {seed}..{seed + n - 1}) ==")
         print(rep.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+        _warned(
+            f"phantom-{preset}, beyond {GROSS_MM:g} mm",
+            err,
+            presence,
+            flags,
+            lambda e: e.error_mm > GROSS_MM,
+        )
         out.append(rep)
     return out
 

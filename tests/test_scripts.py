@@ -33,3 +33,33 @@ def test_points_move_with_the_image(mode):
 def test_unknown_transform_is_refused():
     with pytest.raises(ValueError, match="unknown transform"):
         transform(np.zeros((8, 8), np.float32), np.zeros(1), np.zeros(1), "mirror")
+
+
+def test_warnings_are_matched_with_the_fingers_measured_wrong(capsys):
+    """bench_accuracy counts a finger as grossly wrong when a landmark (CMC aside) is far off
+    or missing, and tells which of them carried a warning."""
+    import pandas as pd
+
+    from bench_accuracy import _warned
+    from xrayjoints.compare import landmark_errors
+
+    rows = []
+    for finger in ("index", "middle", "ring", "little"):
+        for lm, y in (("MCP", 100.0), ("PIP", 60.0), ("TUFT", 20.0), ("CMC", 150.0)):
+            rows.append({"image": "a", "finger": finger, "landmark": lm, "x": 10.0, "y": y})
+    manual = pd.DataFrame(rows)
+    det = manual.copy()
+    det.loc[(det.finger == "index") & (det.landmark == "PIP"), "x"] += 50  # far off
+    det.loc[(det.finger == "middle") & (det.landmark == "CMC"), "x"] += 50  # CMC: not counted
+    det = det[~((det.finger == "ring") & (det.landmark == "TUFT"))]  # missing
+    err, presence = landmark_errors(det, manual, {"a": 0.2})
+    flags = pd.DataFrame(
+        [
+            {"image": "a", "finger": "index", "code": "tip-in-tissue"},
+            {"image": "a", "finger": "little", "code": "tip-in-tissue"},
+        ]
+    )
+    _warned("test", err, presence, flags, lambda e: e.error_mm > 6.0)
+    out = capsys.readouterr().out
+    assert "2 of 4 fingers grossly wrong, 1 of them without a warning" in out
+    assert out.splitlines()[-1].split() == ["tip-in-tissue", "2", "1"]
