@@ -453,17 +453,14 @@ def _open_ratios(m: Measurement, pixels: np.ndarray, *, half: int = 0) -> dict[s
             continue
         ty = int(np.clip(round(tuft.y), 0, pixels.shape[0] - 1))
         tx = int(np.clip(round(tuft.x), 0, pixels.shape[1] - 1))
-        if half:
-            tuft_v = float(
-                pixels[max(0, ty - half) : ty + half + 1, max(0, tx - half) : tx + half + 1].mean()
-            )
-            beyond = float(
-                pixels[max(0, r - half) : r + half + 1, max(0, c - half) : c + half + 1].mean()
-            )
-        else:
-            tuft_v, beyond = float(pixels[ty, tx]), float(pixels[r, c])
-        ratios[finger] = (beyond - ground) / max(tuft_v - ground, 1e-3)
+        inside = _box_mean(pixels, ty, tx, half) - ground
+        ratios[finger] = (_box_mean(pixels, r, c, half) - ground) / max(inside, 1e-3)
     return ratios
+
+
+def _box_mean(a: np.ndarray, r: int, c: int, half: int) -> float:
+    """The mean of `a` over the square of ``2 * half + 1`` pixels round (r, c) (in the image)."""
+    return float(a[max(0, r - half) : r + half + 1, max(0, c - half) : c + half + 1].mean())
 
 
 def _tips_in_the_open(m: Measurement, pixels: np.ndarray) -> float:
