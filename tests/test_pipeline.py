@@ -634,9 +634,8 @@ class TestAxes:
         """
         from scipy import ndimage as ndi
 
-        from xrayjoints.axes import _track_kernel
+        from xrayjoints._compiled import sample_f32 as sample
 
-        sample = _track_kernel("sample")
         rng = np.random.default_rng(seed)
         img = rng.random((40, 30)).astype(np.float32)
         rows, cols = rng.uniform(-5, 45, 300), rng.uniform(-5, 35, 300)

@@ -1013,8 +1013,10 @@ def track_axes(
     list of (points, tip_index)
         In the order of `starts`.
     """
+    from . import _compiled  # (numba compiles the loop on first use, or loads it from its cache)
+
     img = np.ascontiguousarray(pixels, dtype=np.float32)
-    kernel = _track_kernel()
+    kernel = _compiled.run_track
     out = []
     for s in starts:
         width = float(s.width)
@@ -1107,17 +1109,6 @@ def _finish_track(
     sigma = max(1.0, 0.25 * width / step)
     sm = np.column_stack([ndi.gaussian_filter1d(full[:, k], sigma, mode="nearest") for k in (0, 1)])
     return sm, len(ext)
-
-
-def _track_kernel(part: str = "track"):
-    """The compiled tracking loop of one digit, or (`part` "sample") its image sampler.
-
-    :func:`xrayjoints._compiled.run_track` and :func:`~xrayjoints._compiled.sample_f32`
-    (numba compiles them on first use, or loads them from its cache).
-    """
-    from . import _compiled
-
-    return _compiled.run_track if part == "track" else _compiled.sample_f32
 
 
 #: Where the digit's width is measured across its skin: these distances from the skeleton's tip

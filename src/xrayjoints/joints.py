@@ -133,16 +133,11 @@ def sample_image(
     rows, cols = np.broadcast_arrays(np.asarray(rows, float), np.asarray(cols, float))
     if img.ndim != 2 or img.dtype not in (np.float32, np.float64) or min(img.shape) < 1:
         return ndi.map_coordinates(img, [rows, cols], order=1, mode="nearest")
+    from . import _compiled  # (numba is imported with it, when first needed)
+
     out = np.empty(rows.size, img.dtype)
-    _bilinear_kernel()(img, rows.ravel(), cols.ravel(), out)
+    _compiled.bilinear(img, rows.ravel(), cols.ravel(), out)
     return out.reshape(rows.shape)
-
-
-def _bilinear_kernel():
-    """The compiled loop of :func:`sample_image` (:func:`xrayjoints._compiled.bilinear`)."""
-    from . import _compiled
-
-    return _compiled.bilinear
 
 
 def sample_profile(
@@ -563,7 +558,7 @@ def bone_centre(prof: np.ndarray, offs: np.ndarray, width: float) -> float | Non
     right, a fall: the pair with the largest summed slope (pairs nearer the
     axis weigh more, but a bone wholly beside the axis is found too). The
     middle lies halfway between them. `offs` must be increasing. (Compiled: the
-    axis tracker runs it at each of its steps, see :func:`bone_centre_kernel`.)
+    axis tracker runs it at each of its steps: :func:`xrayjoints._compiled.bone_centre`.)
 
     Examples
     --------
@@ -574,19 +569,10 @@ def bone_centre(prof: np.ndarray, offs: np.ndarray, width: float) -> float | Non
     """
     o = np.ascontiguousarray(offs, dtype=float)
     il, ir, weight = _edge_pairs(o, width)
-    x = bone_centre_kernel()(np.ascontiguousarray(prof, dtype=float), o, il, ir, weight)
-    return None if math.isnan(x) else float(x)
-
-
-def bone_centre_kernel():
-    """:func:`bone_centre` compiled (:func:`xrayjoints._compiled.bone_centre`).
-
-    Called as ``kernel(prof, offs, il, ir, weight)`` on the pairs of :func:`_edge_pairs`;
-    NaN where no bone is seen.
-    """
     from . import _compiled
 
-    return _compiled.bone_centre
+    x = _compiled.bone_centre(np.ascontiguousarray(prof, dtype=float), o, il, ir, weight)
+    return None if math.isnan(x) else float(x)
 
 
 _PAIRS: dict[tuple[int, float, float, float], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
