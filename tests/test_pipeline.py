@@ -299,6 +299,32 @@ class TestHand:
             v = np.round(v * 7) / 7
         assert _percentile(v, q) == float(np.percentile(v, q))
 
+    @given(
+        st.integers(1, 300), st.integers(1, 300), st.floats(0.001, 1.0), st.integers(0, 2**32 - 1)
+    )
+    @settings(max_examples=60, deadline=None)
+    def test_centroid_is_scipys(self, rows, cols, share, seed):
+        """The tip finder's centre of the mask is ndimage.center_of_mass, to the bit."""
+        from scipy import ndimage as ndi
+
+        from xrayjoints.axes import centroid
+
+        mask = np.random.default_rng(seed).random((rows, cols)) < share
+        mask.flat[seed % mask.size] = True
+        assert np.array_equal(centroid(mask), np.array(ndi.center_of_mass(mask)))
+
+    @given(st.floats(-500, 500), st.floats(0, 500), st.integers(1, 200))
+    @settings(max_examples=60, deadline=None)
+    def test_grid_is_numpys_linspace_and_read_only(self, lo, span, n):
+        """The cached profile grids are np.linspace's, and no caller can change one."""
+        from xrayjoints.joints import grid
+
+        g = grid(lo, lo + span, n)
+        assert np.array_equal(g, np.linspace(lo, lo + span, n))
+        assert grid(lo, lo + span, n) is g
+        with pytest.raises(ValueError, match="read-only"):
+            g[0] = 1.0
+
 
 class TestAxes:
     @pytest.mark.parametrize("side", ["left", "right"])

@@ -36,6 +36,7 @@ from .hand import HandMask, _median, _percentile, border_band
 from .joints import (
     BONE_SEARCH,
     _edge_pairs,
+    grid,
     sample_image,
     skin_edges,
     skin_grid,
@@ -169,7 +170,7 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
         work,
         border_band(mask.shape),
         _percentile(work, 5),
-        np.array(ndi.center_of_mass(mask)),
+        centroid(mask),
     )
     cands: list[TipCandidate] = []
     for i, kind in enumerate(kinds):
@@ -208,6 +209,18 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
     return cands
 
 
+def centroid(mask: npt.NDArray[np.bool_]) -> np.ndarray:
+    """(row, col) of a mask's centre of mass: ``scipy.ndimage.center_of_mass``, to the bit.
+
+    Its sums are of whole numbers (below 2**53), so they are exact in any order: here they
+    are taken from the mask's row and column counts, a tenth of the time.
+    """
+    n = np.count_nonzero(mask)
+    rows = np.count_nonzero(mask, axis=1) @ np.arange(mask.shape[0])
+    cols = np.count_nonzero(mask, axis=0) @ np.arange(mask.shape[1])
+    return np.array([float(rows) / n, float(cols) / n])
+
+
 def skeleton_graph(skel: npt.NDArray[np.bool_]) -> PathGraph:
     """The path graph (skan) of a skeleton image, built without its slow step.
 
@@ -240,15 +253,21 @@ def skeleton_graph(skel: npt.NDArray[np.bool_]) -> PathGraph:
     rows = np.repeat(np.arange(len(degrees)), degrees)
     junction = degrees >= 3
     # the edges between two junction pixels; of those, the ones not in the clusters'
-    # minimum spanning tree are dropped from the graph
+    # minimum spanning tree are dropped from the graph (either direction of a tree edge stays)
+    both_ends = junction[rows] & junction[graph.indices]
     both = sparse.csr_matrix(
-        (graph.data * (junction[rows] & junction[graph.indices]), graph.indices, graph.indptr),
+        (graph.data * both_ends, graph.indices, graph.indptr),
         shape=graph.shape,
         copy=True,  # (eliminate_zeros works in place: the graph's own arrays must stay)
     )
     both.eliminate_zeros()
-    tree = csgraph.minimum_spanning_tree(both)
-    graph = graph - (both - (tree + tree.T))
+    tree = csgraph.minimum_spanning_tree(both).tocoo()
+    n = graph.shape[0]
+    in_tree = np.concatenate([tree.row * n + tree.col, tree.col * n + tree.row])
+    keep = ~both_ends
+    keep[both_ends] = np.isin(rows[both_ends] * n + graph.indices[both_ends], in_tree)
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(rows[keep], minlength=n))])
+    graph = sparse.csr_matrix((graph.data[keep], graph.indices[keep], indptr), shape=graph.shape)
     coords = np.transpose(np.unravel_index(nodes, skel.shape))
     return PathGraph.from_graph(adj=graph, node_coordinates=coords)
 
@@ -1032,7 +1051,7 @@ def track_axes(
             if g is not None and len(g) > 2
             else np.zeros((0, 2))
         )
-        offsets = np.linspace(-BONE_SEARCH * width, BONE_SEARCH * width, 41)
+        offsets = grid(-BONE_SEARCH * width, BONE_SEARCH * width, 41)
         il, ir, weight = _edge_pairs(offsets, width)
         pts = np.empty((n_steps + 1, 2))
         state = np.zeros(5)

@@ -22,6 +22,7 @@ bone's midline and to the middle of its gap (:func:`gap_centre`).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from itertools import combinations
@@ -34,6 +35,19 @@ from .anatomy import JOINTS
 from .hand import _median, _percentile
 
 __all__ = ["DigitLandmarks", "Profile", "locate_landmarks", "sample_profile"]
+
+
+@functools.lru_cache(maxsize=1024)
+def grid(lo: float, hi: float, n: int) -> np.ndarray:
+    """``np.linspace(lo, hi, n)``, read only, kept for the next call with the same arguments.
+
+    The profiles across a digit are sampled on a few grids per digit (they scale with its
+    width), hundreds of times an image; ``np.linspace`` costs more than the sampling.
+    """
+    out = np.linspace(lo, hi, n)
+    out.flags.writeable = False
+    return out
+
 
 # Relative segment lengths J̃k (mean, SD) from the source paper's Table 1; the
 # SDs are widened for the search, since five hands do not span a population.
@@ -181,7 +195,7 @@ def sample_profile(
     tangent = np.gradient(pts, axis=0)
     tangent /= np.linalg.norm(tangent, axis=1, keepdims=True) + 1e-12
     normal = np.column_stack([-tangent[:, 1], tangent[:, 0]])
-    offs = np.linspace(-band, band, lines)
+    offs = grid(-band, band, lines)
     q = pts[None, :, :] + offs[:, None, None] * normal[None, :, :]
     each = sample_image(pixels, q[..., 0], q[..., 1])
     acc = np.zeros(len(s))
@@ -568,6 +582,8 @@ def bone_centre(prof: np.ndarray, offs: np.ndarray, width: float) -> float | Non
     2.0
     """
     o = np.ascontiguousarray(offs, dtype=float)
+    if not o.flags.writeable:  # (a cached grid: one signature of the compiled loop, not two)
+        o = o.copy()
     il, ir, weight = _edge_pairs(o, width)
     from . import _compiled
 
@@ -609,7 +625,7 @@ def skin_grid(width: float) -> tuple[np.ndarray, float]:
     1.25 widths each way, about a sample a pixel; the smoothing (Gaussian sigma, in samples)
     is 0.02 widths.
     """
-    offs = np.linspace(-1.25 * width, 1.25 * width, max(41, int(2.5 * width) | 1))
+    offs = grid(-1.25 * width, 1.25 * width, max(41, int(2.5 * width) | 1))
     return offs, max(0.5, 0.02 * width / float(offs[1] - offs[0]))
 
 
@@ -669,10 +685,9 @@ def _centres_across(
     points = np.asarray(points, float).reshape(-1, 2)
     k = len(points)
     if not inside_skin:
-        grid = np.linspace(-BONE_SEARCH * width, BONE_SEARCH * width, 61)
-        windows = [grid] * k
+        windows = [grid(-BONE_SEARCH * width, BONE_SEARCH * width, 61)] * k
     else:  # (a wider window: the skin's edges bound it)
-        grid = np.linspace(-SKIN_BONE_SEARCH * width, SKIN_BONE_SEARCH * width, 75)
+        search = grid(-SKIN_BONE_SEARCH * width, SKIN_BONE_SEARCH * width, 75)
         wide, sigma = skin_grid(width)
         rows = points[:, :1] + wide[None, :] * normal[0]
         cols = points[:, 1:] + wide[None, :] * normal[1]
@@ -682,7 +697,7 @@ def _centres_across(
             left, right = skin_edges(row, wide)
             lo = -math.inf if left is None else left + SKIN_MARGIN * width
             hi = math.inf if right is None else right - SKIN_MARGIN * width
-            windows.append(grid[(grid > lo) & (grid < hi)])
+            windows.append(search[(search > lo) & (search < hi)])
     offs = np.concatenate(windows)
     at = np.repeat(np.arange(k), [len(w) for w in windows])
     prof = sample_image(pixels, points[at, 0] + offs * normal[0], points[at, 1] + offs * normal[1])
@@ -890,8 +905,8 @@ def refine_along(
     t = np.asarray(tangent, float) / (np.linalg.norm(tangent) + 1e-12)
     normal = np.array([-t[1], t[0]])
     n = max(9, int(2 * reach * width) + 1)
-    offs = np.linspace(-reach * width, reach * width, n)
-    across = np.linspace(-0.03 * width, 0.03 * width, 3)
+    offs = grid(-reach * width, reach * width, n)
+    across = grid(-0.03 * width, 0.03 * width, 3)
     q = point[None, None, :] + offs[None, :, None] * t + across[:, None, None] * normal
     acc = np.zeros(n)
     for line in sample_image(pixels, q[..., 0], q[..., 1]):  # (in order, as one by one)
