@@ -37,7 +37,7 @@ def split(root: Path, name: str) -> pd.DataFrame:
     manual = pd.read_csv(base / "landmarks.csv")
     manual = manual[manual.landmark != "CMC"]
     keys = sorted(manual.image.unique())
-    detected = measure_table({k: load_radiograph(base / "images" / k) for k in keys})
+    detected, _flags = measure_table({k: load_radiograph(base / "images" / k) for k in keys})
     rows = []
     for key in keys:
         det = detected[detected.image == key]

@@ -63,3 +63,36 @@ def test_warnings_are_matched_with_the_fingers_measured_wrong(capsys):
     out = capsys.readouterr().out
     assert "2 of 4 fingers grossly wrong, 1 of them without a warning" in out
     assert out.splitlines()[-1].split() == ["tip-in-tissue", "2", "1"]
+
+
+def test_error_split_on_an_annotated_phantom(tmp_path, capsys):
+    """error_split measures an annotated set and splits each error along and across the digit.
+
+    A phantom written as a set (its truth as the manual landmarks, TUFT for fingertips, as the
+    real sets have them): the offsets are near zero, and a constant shift of the manual points
+    along +y shows as that many pixels per point.
+    """
+    import pandas as pd
+
+    import error_split
+    from xrayjoints.synth import make_phantom, write_image
+
+    ph = make_phantom(7, preset="realistic", spacing_mm=0.2)
+    images = tmp_path / "dha" / "images"
+    images.mkdir(parents=True)
+    write_image(images / "p", ph.pixels, "png8", ph.spacing_mm, ph.side)
+    manual = ph.landmarks[ph.landmarks.landmark.isin(["MCP", "PIP", "DIP", "IP", "TUFT", "CMC"])]
+    manual = manual.assign(image="p.png", side=ph.side)
+    manual.to_csv(tmp_path / "dha" / "landmarks.csv", index=False)
+    out = tmp_path / "split.csv"
+    assert error_split.main(["--real", str(tmp_path), "-o", str(out)]) == 0
+    df = pd.read_csv(out)
+    assert set(df.landmark) == {"MCP", "PIP", "DIP", "IP", "TUFT"}  # (CMC left out)
+    assert len(df) == len(manual[manual.landmark != "CMC"])
+    assert df.error_pct.median() < 1.5
+    assert np.allclose(np.hypot(df.along, df.across), df.error_pct)
+    assert "== dha:" in capsys.readouterr().out
+    shifted = manual.assign(y=manual.y - 4.0)  # the manual points 4 px up: detections 4 px below
+    shifted.to_csv(tmp_path / "dha" / "landmarks.csv", index=False)
+    df2 = error_split.split(tmp_path, "dha")
+    assert abs(float((df2.dy - df.dy).median()) - 4.0) < 1e-6
