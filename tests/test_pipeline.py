@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pandas as pd
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from xrayjoints.axes import find_tips, identify_fingers, track_axis
@@ -1486,6 +1486,35 @@ class TestMeasure:
         assert _odd_lengths(hand(1.2 * ODD_LENGTH))[0].message.split()[1] == odd
         m = Measurement(issues=short)
         assert _doubts(m) == 0.0 and isinstance(short[0], Issue)
+
+    @given(st.floats(0.05, 20.0), st.floats(0.4, 2.5), st.integers(3, 4))
+    @settings(max_examples=40, deadline=None)
+    def test_a_thumb_much_longer_or_shorter_than_the_fingers_give_is_flagged(
+        self, scale, factor, n_fingers
+    ):
+        """DHA 3167 on a turned film: the index was taken for the thumb (its MCP at the index's
+        PIP), 0.68 times the thumb the fingers give, and no warning said so; RSNA 1405 on a
+        large background: an axis across the palm, 1.9 times."""
+        from xrayjoints.anatomy import BONE_LENGTHS_MM
+        from xrayjoints.measure import ODD_LENGTH, Landmark, _odd_fingers, _odd_lengths
+
+        lms = []
+        for k, f in enumerate(["index", "middle", "ring", "little"][:n_fingers]):
+            length = scale * sum(BONE_LENGTHS_MM[f][b][0] for b in ("P1", "P2", "P3"))
+            lms += [Landmark(f, "MCP", 10.0 * k, 0.0, 1.0)]
+            lms += [Landmark(f, "TUFT", 10.0 * k, length, 1.0)]
+        length = scale * sum(BONE_LENGTHS_MM["thumb"][b][0] for b in ("P1", "P3")) * factor
+        lms += [Landmark("thumb", "MCP", -20.0, 0.0, 1.0)]
+        lms += [Landmark("thumb", "TUFT", -20.0 - 0.6 * length, 0.8 * length, 1.0)]
+        assume(abs(abs(math.log(factor)) - math.log(ODD_LENGTH)) > 1e-6)  # (not on the edge)
+        issues = _odd_lengths(lms)
+        odd = abs(math.log(factor)) > math.log(ODD_LENGTH)
+        assert [i.message.split()[1] for i in issues] == (["thumb"] if odd else [])
+        if issues:
+            assert issues[0].code == "implausible-length"
+            assert f"{factor:.2f} times as long as the fingers give" in issues[0].message
+        assert _odd_fingers(lms) == {}  # the fingers agree: none is re-chosen for the thumb
+        assert _odd_lengths(lms[:4] + lms[-2:]) == []  # two fingers: no verdict
 
     @given(
         st.floats(0.05, 20.0),

@@ -683,6 +683,42 @@ _FINGER_BONES = {f: sum(BONE_LENGTHS_MM[f][b][0] for b in ("P1", "P2", "P3")) fo
 _THUMB_BONES = sum(BONE_LENGTHS_MM["thumb"][b][0] for b in ("P1", "P3"))
 
 
+def _index_lengths(landmarks: list[Landmark]) -> tuple[dict[str, float], float | None]:
+    """Each finger's MCP->TUFT distance over its usual share of the index's, and the thumb's.
+
+    The usual shares are those of the adult bone lengths
+    (:data:`~xrayjoints.anatomy.BONE_LENGTHS_MM`: P1 + P2 + P3 of a finger, P1 + P3 of the
+    thumb), so each value is the index length that the digit gives. A digit without both
+    points is left out (the thumb's is then None).
+    """
+    at = {(lm.finger, lm.name): (lm.x, lm.y) for lm in landmarks}
+
+    def share(f: str, bones: float) -> float | None:
+        if (f, "MCP") not in at or (f, "TUFT") not in at:
+            return None
+        return math.dist(at[(f, "MCP")], at[(f, "TUFT")]) / (bones / _FINGER_BONES["index"])
+
+    v = {f: u for f, bones in _FINGER_BONES.items() if (u := share(f, bones)) is not None}
+    return v, share("thumb", _THUMB_BONES)
+
+
+def _odd_thumb(landmarks: list[Landmark]) -> float | None:
+    """The thumb's MCP->TUFT length over what the fingers give for it, when it is odd.
+
+    As for a finger (:func:`_odd_fingers`): with three fingers or more, a thumb more
+    than :data:`ODD_LENGTH` times longer or shorter than the median of the fingers say
+    (in the thumb's usual share of the index's length) is a thumb whose axis ran into the
+    palm, or another digit taken for it. On the 23 real films and their robustness copies
+    the correct thumbs give 0.89-1.12 times; the realistic and hard phantoms 0.89-1.52
+    (that one with three fingers far off). None when the thumb is not odd or not measured.
+    """
+    v, thumb = _index_lengths(landmarks)
+    if len(v) < 3 or thumb is None:
+        return None
+    ratio = thumb / float(np.median(list(v.values())))
+    return None if 1 / ODD_LENGTH <= ratio <= ODD_LENGTH else ratio
+
+
 def _odd_fingers(landmarks: list[Landmark]) -> dict[str, tuple[float, float]]:
     """The fingers much longer or shorter than the hand's other fingers say.
 
@@ -702,14 +738,7 @@ def _odd_fingers(landmarks: list[Landmark]) -> dict[str, tuple[float, float]]:
     dict of str to (ratio, distance)
         Its length over what the others give, and that MCP->TUFT distance (pixels).
     """
-    at = {(lm.finger, lm.name): (lm.x, lm.y) for lm in landmarks}
-
-    def share(f: str, bones: float) -> float | None:
-        if (f, "MCP") not in at or (f, "TUFT") not in at:
-            return None
-        return math.dist(at[(f, "MCP")], at[(f, "TUFT")]) / (bones / _FINGER_BONES["index"])
-
-    v = {f: u for f, bones in _FINGER_BONES.items() if (u := share(f, bones)) is not None}
+    v, thumb = _index_lengths(landmarks)
     if len(v) < 3:
         return {}
     typical = {f: float(np.median([u for g, u in v.items() if g != f])) for f in v}
@@ -718,7 +747,6 @@ def _odd_fingers(landmarks: list[Landmark]) -> dict[str, tuple[float, float]]:
         return 1 / ODD_LENGTH <= a / b <= ODD_LENGTH
 
     pairs = {frozenset(g for g in v if agree(v[g], v[f])) for f in v}
-    thumb = share("thumb", _THUMB_BONES)
     if len(v) == 4 and len(pairs) == 2 and all(len(p) == 2 for p in pairs) and thumb:
         level = {p: float(np.median([v[g] for g in p])) for p in pairs}
         by_thumb = [p for p in pairs if agree(thumb, level[p])]
@@ -733,19 +761,22 @@ def _odd_fingers(landmarks: list[Landmark]) -> dict[str, tuple[float, float]]:
 
 
 def _odd_lengths(landmarks: list[Landmark]) -> list[Issue]:
-    """An ``implausible-length`` warning for each of the :func:`_odd_fingers`.
+    """An ``implausible-length`` warning for each odd finger, and for an odd thumb.
 
-    The warning marks the finger for a look at the overlay; it does not count as a doubt of
-    the reading (:func:`_doubts`).
+    See :func:`_odd_fingers` and :func:`_odd_thumb`. The warning marks the digit for a look
+    at the overlay; it does not count as a doubt of the reading (:func:`_doubts`).
     """
+    odd = {f: ratio for f, (ratio, _) in _odd_fingers(landmarks).items()}
+    if (thumb := _odd_thumb(landmarks)) is not None:
+        odd["thumb"] = thumb
     return [
         Issue(
             "warning",
             "implausible-length",
-            f"the {f} (MCP to TUFT) is {ratio:.2f} times as long as the other fingers "
-            "give; check the overlay",
+            f"the {f} (MCP to TUFT) is {ratio:.2f} times as long as the "
+            f"{'fingers' if f == 'thumb' else 'other fingers'} give; check the overlay",
         )
-        for f, (ratio, _) in _odd_fingers(landmarks).items()
+        for f, ratio in odd.items()
     ]
 
 
