@@ -83,7 +83,7 @@ def _warned(
     A finger is grossly wrong when one of its landmarks (CMC aside) is missing or off by more
     than `gross` (a function of the error rows giving True where they are). Per warning code:
     how many fingers carry it and how many of those are grossly wrong; and how many grossly
-    wrong fingers carry no warning at all.
+    wrong fingers carry no warning at all, and which (image and finger).
     """
     p = presence[presence.in_manual & (presence.landmark != "CMC")]
     e = err[err.landmark != "CMC"]
@@ -101,6 +101,10 @@ def _warned(
         f"  {name}: {len(bad)} of {len(fingers)} fingers grossly wrong, "
         f"{len(bad - warned)} of them without a warning"
     )
+    silent = sorted(bad - warned)
+    if silent:  # (to look at their overlays)
+        more = f" and {len(silent) - 12} more" if len(silent) > 12 else ""
+        print("    without a warning: " + ", ".join(f"{i} {f}" for i, f in silent[:12]) + more)
     if rows:
         print(pd.DataFrame(rows).to_string(index=False))
 

@@ -62,6 +62,7 @@ def test_warnings_are_matched_with_the_fingers_measured_wrong(capsys):
     _warned("test", err, presence, flags, lambda e: e.error_mm > 6.0)
     out = capsys.readouterr().out
     assert "2 of 4 fingers grossly wrong, 1 of them without a warning" in out
+    assert "without a warning: a ring" in out  # (the ring lost its TUFT, and said nothing)
     assert out.splitlines()[-1].split() == ["tip-in-tissue", "2", "1"]
 
 
