@@ -409,6 +409,23 @@ class TestAxes:
             across = abs(fingers[name].tip[1] / hm.scale - tips.loc[name, "x"])
             assert across < 0.5 * fingers[name].width / hm.scale, name
 
+    def test_a_tip_beside_a_merged_pair_is_a_digit_of_its_own(self):
+        """Two tips a digit's width apart are two digits even when one is a merged pair's
+        (twice as wide); two ends that close, of the usual widths, are one digit's."""
+        from xrayjoints.axes import MERGED_TIP, SAME_TIP, _same_tip_gap
+
+        widths = np.array([30.0, 30.0, 26.0, 32.0, 28.0, 60.0])  # the last: a merged pair
+        scores = np.array([6.0, 5.9, 5.8, 5.7, 5.6, 6.1])
+        limit = _same_tip_gap(widths, scores)
+        assert limit[0, 1] == pytest.approx(SAME_TIP * 60.0)  # the usual: summed widths
+        assert limit[5, 0] == limit[0, 5] == pytest.approx(2 * SAME_TIP * 30.0)
+        assert 0.85 * 30.0 > limit[5, 0] and 0.85 * 30.0 < SAME_TIP * 90.0
+        thumbish = widths.copy()
+        thumbish[5] = 0.95 * MERGED_TIP * 30.0  # wide, but no pair: the usual rule
+        assert _same_tip_gap(thumbish, scores)[5, 0] == pytest.approx(
+            SAME_TIP * (30.0 + thumbish[5])
+        )
+
     def test_two_hands_side_by_side_are_split(self):
         from xrayjoints.axes import split_hands
 
@@ -1850,13 +1867,19 @@ class TestMeasure:
         ]
         assert flagged == ([] if finger == "thumb" else [finger])
 
-    def test_two_fingers_that_touch_along_their_length_are_flagged(self):
-        """Realistic phantom 31038: index and middle touch along their whole length, and an end
-        in the palm is taken for the index. Its landmarks are wrong; the warning says so."""
+    def test_two_fingers_that_touch_along_their_length_are_both_measured(self):
+        """Realistic phantom 31038: index and middle touch along their whole length, one wide
+        digit in the mask whose skeleton ends at the middle's tip. The index's tip is a bend of
+        the outline beside it; it was rejected (its neighbour, the merged pair, was too wide to
+        lend a direction, and the two tips too close for two digits of that width), and an end
+        in the palm was taken for the index, 97 mm off (with a tip-in-tissue warning)."""
         ph = make_phantom(31038, preset="realistic")
         m = measure(Radiograph(ph.pixels, ph.spacing_mm, None, {}))
-        codes = [(i.code, i.message.split("'s ")[0]) for i in m.issues]
-        assert ("tip-in-tissue", "the index") in codes
+        err, _ = _errors_mm(m, ph)
+        for finger in ("index", "middle"):
+            mine = err[(err.finger == finger) & ~err.landmark.isin(["TIP", "CMC"])]
+            assert len(mine) == 4 and (mine.error_mm < 1.0).all(), finger
+        assert not any(i.code == "tip-in-tissue" for i in m.issues)
 
     def test_tips_in_the_open_skip_axes_that_start_beyond_the_image(self, measured, phantom):
         """Hard phantom 7022 as a negative: two axes started above the image, where the

@@ -497,9 +497,11 @@ def _contour_tips(ctx: _TipContext, found: list[TipCandidate]) -> list[TipCandid
     the outline as a sharply convex bend (k-curvature: the outline turns by
     more than 55 degrees over a finger's width, and the chord across the bend
     lies inside the mask). Each such bend away from every known tip becomes a
-    candidate that borrows its direction from the nearest known digit
-    (neighbouring digits run nearly parallel); the set choice of
-    :func:`identify_fingers` decides whether it is a finger.
+    candidate that borrows its direction from the nearest of the five likely
+    digits (neighbouring digits run nearly parallel; the nearest is often the
+    merged pair itself), when the bend points inward within 60 degrees of it
+    (:data:`BEND_ALONG`); the set choice of :func:`identify_fingers` decides
+    whether it is a finger.
     """
     from scipy.signal import find_peaks
 
@@ -508,6 +510,8 @@ def _contour_tips(ctx: _TipContext, found: list[TipCandidate]) -> list[TipCandid
     if not good:
         return []
     ref_w = float(np.median([c.tip_width or c.width for c in good]))
+    # (the neighbour that lends its direction may be the merged pair itself: twice as wide)
+    near = [c for c in best if not c.cut]
     h, w = ctx.mask.shape
     contours, _ = cv2.findContours(
         ctx.mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE
@@ -539,8 +543,11 @@ def _contour_tips(ctx: _TipContext, found: list[TipCandidate]) -> list[TipCandid
                 continue
             inward = mid[i] - edge
             inward /= np.hypot(*inward) + 1e-9
-            nb = min(good, key=lambda c: float(np.hypot(*(c.tip - edge))))
-            if float(np.dot(nb.direction, inward)) < 0.6 or np.hypot(*(nb.tip - edge)) > 3 * ref_w:
+            nb = min(near, key=lambda c: float(np.hypot(*(c.tip - edge))))
+            if (
+                float(np.dot(nb.direction, inward)) < BEND_ALONG
+                or np.hypot(*(nb.tip - edge)) > 3 * ref_w
+            ):
                 continue  # not a digit's end alongside its neighbour
             tip = edge + 0.5 * ref_w * nb.direction
             r, c = round(tip[0]), round(tip[1])
@@ -565,6 +572,9 @@ def _contour_tips(ctx: _TipContext, found: list[TipCandidate]) -> list[TipCandid
     return out
 
 
+#: An outline bend is a digit's end when its inward direction is within 60 degrees of the
+#: neighbour's (their dot product at least this).
+BEND_ALONG = 0.5
 #: Score an outline tip gives up against a skeleton end (it borrows direction and length).
 CONTOUR_PENALTY = 1.0
 #: A bend of the outline nearer than this many widths to a known tip is that tip's own.
@@ -815,6 +825,21 @@ def _best_set(cands: list[TipCandidate]) -> list[TipCandidate]:
     return four if four else five
 
 
+def _same_tip_gap(widths: np.ndarray, scores: np.ndarray) -> np.ndarray:
+    """How close two tips may be before they count as two ends of one digit (pairwise).
+
+    :data:`SAME_TIP` times their summed widths: two fingertips' midlines are at least their
+    half widths apart. A merged pair's tip (two digits touching along their length, its width
+    :data:`MERGED_TIP` times the five best candidates' median or more) has the second
+    digit's tip beside it about one digit's width away: for it, the narrower tip's width
+    counts twice instead.
+    """
+    both = SAME_TIP * (widths[:, None] + widths[None, :])
+    narrow = 2.0 * SAME_TIP * np.minimum(widths[:, None], widths[None, :])
+    merged = widths >= MERGED_TIP * np.median(widths[np.argsort(-scores)[:5]])
+    return np.where(merged[:, None] | merged[None, :], narrow, both)
+
+
 def _best_set_of(cands: list[TipCandidate], size: int) -> tuple[list[TipCandidate], float]:
     """The best set of `size` candidates and its score (all combinations, vectorised)."""
     from itertools import combinations
@@ -832,9 +857,7 @@ def _best_set_of(cands: list[TipCandidate], size: int) -> tuple[list[TipCandidat
     ends = np.array([c.path[-1] for c in cands])
     # two ends of one digit: one behind the other, or side by side closer than the two
     # digits' half widths (two fingertips' midlines are at least that far apart)
-    one_digit = _in_line_behind(tips, dirs, widths, ends) | (
-        gap < SAME_TIP * (widths[:, None] + widths[None, :])
-    )
+    one_digit = _in_line_behind(tips, dirs, widths, ends) | (gap < _same_tip_gap(widths, scores))
     w = widths[combos]  # (C, k)
     ii, jj = np.triu_indices(k, 1)
     if k > 1:
@@ -872,8 +895,10 @@ def _best_set_of(cands: list[TipCandidate], size: int) -> tuple[list[TipCandidat
 
 #: No digit's tip is narrower than this share of the median tip width of its set.
 NARROWEST = 0.45
-#: Two tips closer than this share of their summed widths are two ends of one digit.
+#: Two tips closer than this share of their summed widths are two ends of one digit ...
 SAME_TIP = 0.35
+#: ... unless one is this many times as wide as the likely digits: a merged pair's tip.
+MERGED_TIP = 1.6
 #: A tip this close (in the narrower tip's widths) to the line running from another tip towards
 #: the palm lies behind that tip, on its own digit: the two cannot both be fingertips.
 IN_LINE = 0.5
