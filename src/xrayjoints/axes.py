@@ -210,10 +210,10 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
 
 
 def centroid(mask: npt.NDArray[np.bool_]) -> np.ndarray:
-    """(row, col) of a mask's centre of mass: ``scipy.ndimage.center_of_mass``, to the bit.
+    """(row, col) of a non-empty mask's centre of mass: ``ndimage.center_of_mass``, to the bit.
 
     Its sums are of whole numbers (below 2**53), so they are exact in any order: here they
-    are taken from the mask's row and column counts, a tenth of the time.
+    are taken from the mask's row and column counts, in half the time.
     """
     n = np.count_nonzero(mask)
     rows = np.count_nonzero(mask, axis=1) @ np.arange(mask.shape[0])
