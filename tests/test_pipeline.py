@@ -313,6 +313,28 @@ class TestHand:
         mask.flat[seed % mask.size] = True
         assert np.array_equal(centroid(mask), np.array(ndi.center_of_mass(mask)))
 
+    @given(
+        st.integers(1, 120),
+        st.floats(0.3, 12.0),
+        st.sampled_from([float, np.float64, np.float32]),
+        st.sampled_from(["reflect", "nearest", "wrap"]),
+        st.sampled_from([np.float32, np.float64]),
+        st.integers(0, 2**32 - 1),
+    )
+    @settings(max_examples=80, deadline=None)
+    def test_smooth1d_is_scipys_gaussian(self, n, sigma, kind, mode, dtype, seed):
+        """The profiles' smoothing with cached weights is gaussian_filter1d, to the bit."""
+        from scipy import ndimage as ndi
+
+        from xrayjoints.joints import smooth1d
+
+        x = np.random.default_rng(seed).random((3, n)).astype(dtype)
+        s = kind(sigma)
+        for axis in (0, 1, -1):
+            want = ndi.gaussian_filter1d(x, s, axis=axis, mode=mode)
+            assert np.array_equal(smooth1d(x, s, axis=axis, mode=mode), want)
+            assert np.array_equal(smooth1d(x, s, axis=axis, mode=mode), want)  # (cached)
+
     @given(st.floats(-500, 500), st.floats(0, 500), st.integers(1, 200))
     @settings(max_examples=60, deadline=None)
     def test_grid_is_numpys_linspace_and_read_only(self, lo, span, n):

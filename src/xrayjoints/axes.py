@@ -40,6 +40,7 @@ from .joints import (
     sample_image,
     skin_edges,
     skin_grid,
+    smooth1d,
 )
 
 if TYPE_CHECKING:
@@ -532,7 +533,7 @@ def _contour_tips(ctx: _TipContext, found: list[TipCandidate]) -> list[TipCandid
         mr = np.clip(np.round(mid[:, 0]).astype(int), 0, h - 1)
         mc = np.clip(np.round(mid[:, 1]).astype(int), 0, w - 1)
         turn = np.where(ctx.mask[mr, mc], turn, 0.0)
-        turn = ndi.gaussian_filter1d(turn, 0.1 * ref_w, mode="wrap")
+        turn = smooth1d(turn, 0.1 * ref_w, mode="wrap")
         peaks, _ = find_peaks(np.concatenate([turn, turn]), height=55.0, distance=int(ref_w))
         for i in sorted({int(j) % n for j in peaks}):
             edge = pts[i]
@@ -1151,7 +1152,7 @@ def _finish_track(
     full = np.vstack([ext, track]) if len(ext) else track
     # smooth along the arc (keeps the ends fixed in place)
     sigma = max(1.0, 0.25 * width / step)
-    sm = np.column_stack([ndi.gaussian_filter1d(full[:, k], sigma, mode="nearest") for k in (0, 1)])
+    sm = np.column_stack([smooth1d(full[:, k], sigma, mode="nearest") for k in (0, 1)])
     return sm, len(ext)
 
 
@@ -1216,7 +1217,7 @@ def skin_width(pixels: npt.NDArray[np.floating], midline: np.ndarray, width: flo
     img = np.asarray(pixels, np.float32)
     profiles = _bilinear(img, q[:, 0], q[:, 1]).reshape(-1, 3, n).mean(axis=1)
     found = []
-    for v in ndi.gaussian_filter1d(profiles, sigma, axis=1):
+    for v in smooth1d(profiles, sigma, axis=1):
         left, right = skin_edges(v, offs)
         if left is not None and right is not None:
             found.append(right - left)

@@ -49,6 +49,29 @@ def grid(lo: float, hi: float, n: int) -> np.ndarray:
     return out
 
 
+@functools.lru_cache(maxsize=1024)
+def _gauss_weights(kind: str, sigma: float) -> np.ndarray:
+    """``gaussian_filter1d``'s correlation weights (order 0, truncated at 4 sigma), cached."""
+    del kind  # (in the key only: a float32 sigma gives other weights than its float64 value)
+    x = np.arange(-int(4.0 * float(sigma) + 0.5), int(4.0 * float(sigma) + 0.5) + 1)
+    phi = np.exp(-0.5 / (sigma * sigma) * x**2)
+    out = (phi / phi.sum())[::-1]
+    out.flags.writeable = False
+    return out
+
+
+def smooth1d(
+    values: npt.ArrayLike, sigma: float, axis: int = -1, mode: str = "reflect"
+) -> np.ndarray:
+    """``scipy.ndimage.gaussian_filter1d(values, sigma, axis, mode=mode)``, to the bit.
+
+    The same correlation with the same weights, which are kept for the next call with the
+    same sigma: the profiles of a digit are smoothed with a few sigmas, a hundred times an
+    image, and making the weights cost more than the smoothing.
+    """
+    return ndi.correlate1d(values, _gauss_weights(type(sigma).__name__, sigma), axis, mode=mode)
+
+
 # Relative segment lengths J̃k (mean, SD) from the source paper's Table 1; the
 # SDs are widened for the search, since five hands do not span a population.
 _REL_PRIOR: dict[str, tuple[tuple[float, float], ...]] = {
@@ -292,8 +315,8 @@ def locate_landmarks(
     if n < px(2.0):
         out.warnings.append(("axis-too-short", f"the {finger}'s axis is too short to measure"))
         return out
-    v = ndi.gaussian_filter1d(raw, max(0.5, 0.008 * width / ds))
-    grad = np.gradient(ndi.gaussian_filter1d(raw, max(0.7, 0.02 * width / ds)), ds)
+    v = smooth1d(raw, max(0.5, 0.008 * width / ds))
+    grad = np.gradient(smooth1d(raw, max(0.7, 0.02 * width / ds)), ds)
     noise = profile_noise(raw) + 1e-6
 
     # --- TIP: the first sustained rise from the background (beyond the skin) to soft tissue
@@ -691,7 +714,7 @@ def _centres_across(
         wide, sigma = skin_grid(width)
         rows = points[:, :1] + wide[None, :] * normal[0]
         cols = points[:, 1:] + wide[None, :] * normal[1]
-        smooth = ndi.gaussian_filter1d(sample_image(pixels, rows, cols), sigma, axis=1)
+        smooth = smooth1d(sample_image(pixels, rows, cols), sigma, axis=1)
         windows = []
         for row in smooth:
             left, right = skin_edges(row, wide)
@@ -848,7 +871,7 @@ def tuft_on_bone_line(
     step = max(0.5, 0.01 * width)
     s = np.arange(0.0, 0.5 * length + 0.6 * width, step)
     line = mid[None, :] + s[:, None] * u[None, :]
-    vals = ndi.gaussian_filter1d(
+    vals = smooth1d(
         sample_image(pixels, line[:, 0], line[:, 1]),
         max(0.7, 0.02 * width / step),
     )
@@ -911,7 +934,7 @@ def refine_along(
     acc = np.zeros(n)
     for line in sample_image(pixels, q[..., 0], q[..., 1]):  # (in order, as one by one)
         acc += line
-    v = ndi.gaussian_filter1d(acc / 3, max(0.5, 0.01 * width / (offs[1] - offs[0])))
+    v = smooth1d(acc / 3, max(0.5, 0.01 * width / (offs[1] - offs[0])))
     at = gap_centre(v, offs)
     return np.asarray(point, float) if at is None else np.asarray(point, float) + at * t
 
@@ -1016,10 +1039,10 @@ def locate_cmc(
         return None
     ds = float(s[1] - s[0])
     expected = _mc_ratio(finger) * j1
-    v = ndi.gaussian_filter1d(raw, max(0.5, 0.01 * width / ds))
+    v = smooth1d(raw, max(0.5, 0.01 * width / ds))
     win = max(1, round(0.1 * width / ds))
     dips = ndi.grey_closing(v, size=2 * win + 1) - v
-    falls = -np.gradient(ndi.gaussian_filter1d(raw, max(0.7, 0.03 * width / ds))) * win
+    falls = -np.gradient(smooth1d(raw, max(0.7, 0.03 * width / ds))) * win
     noise = profile_noise(raw) + 1e-6
     contrast = _percentile(v, 90) - _percentile(v, 10) + 1e-6
     contrast = max(contrast, 10 * noise)
