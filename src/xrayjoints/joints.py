@@ -53,7 +53,8 @@ def grid(lo: float, hi: float, n: int) -> np.ndarray:
 def _gauss_weights(kind: str, sigma: float) -> np.ndarray:
     """``gaussian_filter1d``'s correlation weights (order 0, truncated at 4 sigma), cached."""
     del kind  # (in the key only: a float32 sigma gives other weights than its float64 value)
-    x = np.arange(-int(4.0 * float(sigma) + 0.5), int(4.0 * float(sigma) + 0.5) + 1)
+    radius = int(4.0 * float(sigma) + 0.5)
+    x = np.arange(-radius, radius + 1)
     phi = np.exp(-0.5 / (sigma * sigma) * x**2)
     out = (phi / phi.sum())[::-1]
     out.flags.writeable = False
