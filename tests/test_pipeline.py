@@ -1495,11 +1495,13 @@ class TestMeasure:
         m.issues.append(Issue("warning", "side-mismatch", "not a doubt about the digits"))
         assert _doubts(m) == 1.0
 
-    @given(st.floats(0.05, 20.0), st.floats(-0.05, 0.05), st.sampled_from(["middle", "little"]))
+    @given(st.floats(0.05, 20.0), st.floats(-0.03, 0.03), st.sampled_from(["middle", "little"]))
     @settings(max_examples=30, deadline=None)
     def test_a_finger_much_shorter_than_the_others_is_flagged(self, scale, jitter, odd):
         """Hard phantom 13034: the middle's MCP was taken at its PIP, with no warning; its
-        MCP->TUFT length was 0.79 times what the other fingers gave."""
+        MCP->TUFT length was 0.79 times what the other fingers gave. (The other fingers agree
+        within 9 % here, as the real films' do within 8 %: with one finger far off, a finger
+        15 % from the rest's median is flagged too, at ODD_WARN.)"""
         from xrayjoints.anatomy import BONE_LENGTHS_MM
         from xrayjoints.measure import (
             ODD_LENGTH,
@@ -1535,7 +1537,7 @@ class TestMeasure:
         PIP), 0.68 times the thumb the fingers give, and no warning said so; RSNA 1405 on a
         large background: an axis across the palm, 1.9 times."""
         from xrayjoints.anatomy import BONE_LENGTHS_MM
-        from xrayjoints.measure import ODD_LENGTH, Landmark, _odd_fingers, _odd_lengths
+        from xrayjoints.measure import ODD_WARN, Landmark, _odd_fingers, _odd_lengths
 
         lms = []
         for k, f in enumerate(["index", "middle", "ring", "little"][:n_fingers]):
@@ -1545,13 +1547,17 @@ class TestMeasure:
         length = scale * sum(BONE_LENGTHS_MM["thumb"][b][0] for b in ("P1", "P3")) * factor
         lms += [Landmark("thumb", "MCP", -20.0, 0.0, 1.0)]
         lms += [Landmark("thumb", "TUFT", -20.0 - 0.6 * length, 0.8 * length, 1.0)]
-        assume(abs(abs(math.log(factor)) - math.log(ODD_LENGTH)) > 1e-6)  # (not on the edge)
+        assume(abs(abs(math.log(factor)) - math.log(ODD_WARN)) > 1e-6)  # (not on the edge)
         issues = _odd_lengths(lms)
-        odd = abs(math.log(factor)) > math.log(ODD_LENGTH)
+        odd = abs(math.log(factor)) > math.log(ODD_WARN)
         assert [i.message.split()[1] for i in issues] == (["thumb"] if odd else [])
         if issues:
             assert issues[0].code == "implausible-length"
-            assert f"{factor:.2f} times as long as the fingers give" in issues[0].message
+            said = issues[0].message.split(" is ")[1]
+            assert (
+                said.split()[1:] == "times as long as the fingers give; check the overlay".split()
+            )
+            assert float(said.split()[0]) == pytest.approx(factor, abs=0.0051)
         assert _odd_fingers(lms) == {}  # the fingers agree: none is re-chosen for the thumb
         assert _odd_lengths(lms[:4] + lms[-2:]) == []  # two fingers: no verdict
 

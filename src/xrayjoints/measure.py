@@ -671,8 +671,13 @@ def _measure_once(
 
 #: A finger whose MCP->TUFT length is this many times longer or shorter than the hand's other
 #: fingers give for it (with the usual ratios between fingers) is measured wrong somewhere: on the
-#: 23 real films no finger is off by more than 1.08 times.
+#: 23 real films no finger is off by more than 1.08 times. Its joints are then chosen again.
 ODD_LENGTH = 1.2
+#: A digit this many times longer or shorter gets an ``implausible-length`` warning (its joints
+#: are not chosen again): on the robustness copies of the real films the fingers measured right
+#: give 0.87-1.13 and the thumbs 0.89-1.12, and all six phantom fingers between 1.15 and 1.2 are
+#: 6-42 mm off.
+ODD_WARN = 1.15
 
 
 #: The fingers' phalanges (P1 + P2 + P3), adult mean lengths in mm (thumb left out).
@@ -702,11 +707,11 @@ def _index_lengths(landmarks: list[Landmark]) -> tuple[dict[str, float], float |
     return v, share("thumb", _THUMB_BONES)
 
 
-def _odd_thumb(landmarks: list[Landmark]) -> float | None:
+def _odd_thumb(landmarks: list[Landmark], limit: float = ODD_WARN) -> float | None:
     """The thumb's MCP->TUFT length over what the fingers give for it, when it is odd.
 
     As for a finger (:func:`_odd_fingers`): with three fingers or more, a thumb more
-    than :data:`ODD_LENGTH` times longer or shorter than the median of the fingers say
+    than `limit` times longer or shorter than the median of the fingers say
     (in the thumb's usual share of the index's length) is a thumb whose axis ran into the
     palm, or another digit taken for it. On the 23 real films and their robustness copies
     the correct thumbs give 0.89-1.12 times; the realistic and hard phantoms 0.89-1.52
@@ -716,17 +721,20 @@ def _odd_thumb(landmarks: list[Landmark]) -> float | None:
     if len(v) < 3 or thumb is None:
         return None
     ratio = thumb / float(np.median(list(v.values())))
-    return None if 1 / ODD_LENGTH <= ratio <= ODD_LENGTH else ratio
+    return None if 1 / limit <= ratio <= limit else ratio
 
 
-def _odd_fingers(landmarks: list[Landmark]) -> dict[str, tuple[float, float]]:
+def _odd_fingers(
+    landmarks: list[Landmark], limit: float = ODD_LENGTH
+) -> dict[str, tuple[float, float]]:
     """The fingers much longer or shorter than the hand's other fingers say.
 
     The fingers' MCP->TUFT lengths over their usual share of the index's
     (adult bone lengths, :data:`~xrayjoints.anatomy.BONE_LENGTHS_MM`) agree
     within a few percent in a hand; a finger whose joints were taken one
-    apart, or whose axis ran off into the palm, stands out by more than
-    :data:`ODD_LENGTH` from the median of the others (with three fingers or more).
+    apart, or whose axis ran off into the palm, stands out by more than `limit`
+    (:data:`ODD_LENGTH` for choosing its joints again) from the median of the others (with
+    three fingers or more).
 
     When the four fingers split two against two (a joint missed in two of them,
     on a film turned 60 degrees), the median of the others is either pair's at
@@ -744,7 +752,7 @@ def _odd_fingers(landmarks: list[Landmark]) -> dict[str, tuple[float, float]]:
     typical = {f: float(np.median([u for g, u in v.items() if g != f])) for f in v}
 
     def agree(a: float, b: float) -> bool:
-        return 1 / ODD_LENGTH <= a / b <= ODD_LENGTH
+        return 1 / limit <= a / b <= limit
 
     pairs = {frozenset(g for g in v if agree(v[g], v[f])) for f in v}
     if len(v) == 4 and len(pairs) == 2 and all(len(p) == 2 for p in pairs) and thumb:
@@ -763,10 +771,11 @@ def _odd_fingers(landmarks: list[Landmark]) -> dict[str, tuple[float, float]]:
 def _odd_lengths(landmarks: list[Landmark]) -> list[Issue]:
     """An ``implausible-length`` warning for each odd finger, and for an odd thumb.
 
-    See :func:`_odd_fingers` and :func:`_odd_thumb`. The warning marks the digit for a look
-    at the overlay; it does not count as a doubt of the reading (:func:`_doubts`).
+    See :func:`_odd_fingers` and :func:`_odd_thumb`, at :data:`ODD_WARN`. The warning marks
+    the digit for a look at the overlay; it does not count as a doubt of the reading
+    (:func:`_doubts`).
     """
-    odd = {f: ratio for f, (ratio, _) in _odd_fingers(landmarks).items()}
+    odd = {f: ratio for f, (ratio, _) in _odd_fingers(landmarks, ODD_WARN).items()}
     if (thumb := _odd_thumb(landmarks)) is not None:
         odd["thumb"] = thumb
     return [
