@@ -707,11 +707,11 @@ def _index_lengths(landmarks: list[Landmark]) -> tuple[dict[str, float], float |
     return v, share("thumb", _THUMB_BONES)
 
 
-def _odd_thumb(landmarks: list[Landmark], limit: float = ODD_WARN) -> float | None:
+def _odd_thumb(landmarks: list[Landmark]) -> float | None:
     """The thumb's MCP->TUFT length over what the fingers give for it, when it is odd.
 
     As for a finger (:func:`_odd_fingers`): with three fingers or more, a thumb more
-    than `limit` times longer or shorter than the median of the fingers say
+    than :data:`ODD_WARN` times longer or shorter than the median of the fingers say
     (in the thumb's usual share of the index's length) is a thumb whose axis ran into the
     palm, or another digit taken for it. On the 23 real films and their robustness copies
     the correct thumbs give 0.89-1.12 times; the realistic and hard phantoms 0.89-1.52
@@ -721,7 +721,7 @@ def _odd_thumb(landmarks: list[Landmark], limit: float = ODD_WARN) -> float | No
     if len(v) < 3 or thumb is None:
         return None
     ratio = thumb / float(np.median(list(v.values())))
-    return None if 1 / limit <= ratio <= limit else ratio
+    return None if 1 / ODD_WARN <= ratio <= ODD_WARN else ratio
 
 
 def _odd_fingers(
