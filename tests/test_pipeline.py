@@ -448,6 +448,47 @@ class TestAxes:
             SAME_TIP * (30.0 + thumbish[5])
         )
 
+    def test_an_outline_tip_may_lie_near_the_line_of_the_digit_that_lent_it(self):
+        """A fingertip found on the outline beside a merged pair borrows the pair's direction,
+        and the pair's midline runs between its two digits: the second tip lies close to that
+        line, proximal of the pair's tip. That is no piece of the pair's own digit cut off in
+        the mask (the rule for skeleton ends); without a lender the rule holds."""
+        from xrayjoints.axes import TipCandidate, _best_set_of
+
+        def cand(row, col, width, score, lender=None):
+            tip = np.array([row, col], float)
+            down = np.array([1.0, 0.0])
+            path = tip + np.arange(0.0, 200.0)[:, None] * down
+            return TipCandidate(
+                tip, down, width, 200.0, path, score, tip_width=width, lender=lender
+            )
+
+        pair = cand(80, 74, 60.0, 6.4)  # ring and little merged: one wide tip
+        others = [cand(50, 130, 34.0, 6.5), cand(55, 180, 36.0, 6.5), cand(220, 300, 40.0, 6.0)]
+        beside = cand(150, 62, 38.0, 5.0, lender=pair)  # the little: 12 px off the pair's line
+        chosen, _ = _best_set_of([pair, *others, beside], 5)
+        assert any(c is beside for c in chosen)
+        alone = cand(150, 62, 38.0, 5.0)
+        chosen, _ = _best_set_of([pair, *others, alone], 5)
+        assert not any(c is alone for c in chosen)
+
+    def test_a_finger_merged_with_its_neighbour_beside_a_longer_one_is_found(self):
+        """Realistic phantom 31025: ring and little touch along their length; the little's
+        tip, a bend of the outline beside the merged pair's tip, lies close to the pair's
+        midline and was taken for a piece of that digit behind its tip. The names then
+        shifted by one (the middle reported missing, ring and little 30 mm off)."""
+        ph = make_phantom(31025, preset="realistic")
+        m = measure(Radiograph(ph.pixels, ph.spacing_mm, None, {}))
+        assert not any(i.code == "finger-missing" for i in m.issues)
+        err, _ = _errors_mm(m, ph)
+        for finger, joints in (
+            ("little", ["MCP", "PIP", "DIP", "TUFT"]),
+            ("ring", ["PIP", "DIP", "TUFT"]),
+            ("middle", ["MCP", "PIP", "DIP", "TUFT"]),
+        ):
+            mine = err[(err.finger == finger) & err.landmark.isin(joints)]
+            assert len(mine) == len(joints) and (mine.error_mm < 1.5).all(), finger
+
     def test_two_hands_side_by_side_are_split(self):
         from xrayjoints.axes import split_hands
 

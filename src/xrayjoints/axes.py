@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import cv2
@@ -89,6 +89,9 @@ class TipCandidate:
         Number of points of `path`, from the tip, along which the digit stands
         alone in the mask (no wider than a digit): there the branch is the
         digit's midline. 0 when the path is not a skeleton branch.
+    lender : TipCandidate or None
+        For a tip found on the outline (beside a neighbour it touches), the
+        neighbour whose direction and length it borrows; None for a skeleton end.
     """
 
     tip: np.ndarray
@@ -101,6 +104,7 @@ class TipCandidate:
     tip_width: float = 0.0
     free: int = 0
     framed: bool = False
+    lender: TipCandidate | None = field(default=None, repr=False)
 
 
 @dataclass
@@ -569,6 +573,7 @@ def _contour_tips(ctx: _TipContext, found: list[TipCandidate]) -> list[TipCandid
             if cand is not None and not cand.cut:
                 # its direction and length are borrowed: it loses a tie with a skeleton end
                 cand.score -= CONTOUR_PENALTY
+                cand.lender = nb
                 out.append(cand)
     return out
 
@@ -858,7 +863,13 @@ def _best_set_of(cands: list[TipCandidate], size: int) -> tuple[list[TipCandidat
     ends = np.array([c.path[-1] for c in cands])
     # two ends of one digit: one behind the other, or side by side closer than the two
     # digits' half widths (two fingertips' midlines are at least that far apart)
-    one_digit = _in_line_behind(tips, dirs, widths, ends) | (gap < _same_tip_gap(widths, scores))
+    behind = _in_line_behind(tips, dirs, widths, ends)
+    # a fingertip found on the outline beside the digit that lent it its direction (a merged
+    # pair, whose midline runs between its two digits) may lie close to that digit's line: it
+    # is the pair's second digit, no piece of the pair's own bones cut off behind its tip
+    lent = np.array([[c.lender is d for d in cands] for c in cands])
+    beside = lent | lent.T
+    one_digit = (behind & ~beside) | (gap < _same_tip_gap(widths, scores))
     w = widths[combos]  # (C, k)
     ii, jj = np.triu_indices(k, 1)
     if k > 1:
