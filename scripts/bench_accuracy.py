@@ -18,7 +18,6 @@ against ``TUFT``. CMC (optional in SCHEMA) has its own row and is left out of ``
 from __future__ import annotations
 
 import argparse
-import re
 import sys
 import time
 import warnings
@@ -44,10 +43,6 @@ OPTIONAL = ("CMC",)  # reported on its own row and in "all+CMC"
 REAL_DEFAULT = str(Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real")
 
 
-#: A warning names its finger as "the index ...", "the ring's ...".
-_NAMED = re.compile(r"\bthe (thumb|index|middle|ring|little)\b")
-
-
 def measure_table(images: dict[str, object]) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Landmarks of every image, and the warnings that name a finger (image, finger, code).
 
@@ -64,9 +59,8 @@ def measure_table(images: dict[str, object]) -> tuple[pd.DataFrame, pd.DataFrame
             continue
         parts.append(m.landmarks_table(key))
         for issue in m.issues:
-            hit = _NAMED.search(issue.message)
-            if issue.level == "warning" and hit:
-                flags.append({"image": key, "finger": hit.group(1), "code": issue.code})
+            if issue.level == "warning" and issue.finger:
+                flags.append({"image": key, "finger": issue.finger, "code": issue.code})
     table = (
         pd.concat(parts, ignore_index=True)
         if parts

@@ -1434,6 +1434,64 @@ class TestJoints:
 
 
 class TestMeasure:
+    #: issues about the whole image, which may name a digit in passing
+    IMAGE_CODES = frozenset({"inverted", "faint-soft-tissue", "two-hands", "side-mismatch"})
+
+    @pytest.mark.parametrize(
+        ("message", "finger"),
+        [
+            ("the ring's tip does not end in the open (its axis starts inside the hand)", "ring"),
+            ("the index (MCP to TUFT) is 1.16 times as long as the other fingers give", "index"),
+            ("the thumb (MCP to TUFT) is 1.27 times as long as the fingers give", "thumb"),
+            ("the middle was not found", "middle"),
+            ("no plausible joint spacing on the little", "little"),
+            (
+                "the file says left but the thumb's position says right; the file's side is used",
+                None,
+            ),
+            ("which finger is which is uncertain", None),
+            ("the image holds two hands; only one (left) was measured", None),
+        ],
+    )
+    def test_an_issue_names_its_digit(self, message, finger):
+        from xrayjoints.measure import Issue
+
+        assert Issue("warning", "any", message).finger == finger
+
+    @pytest.mark.parametrize(("seed", "negative"), [(16011, False), (17012, True)])
+    def test_every_digits_warning_names_its_digit(self, seed, negative):
+        """On hard phantoms with many warnings (of the digits and, as a negative, of the
+        image), each warning about a digit is found to be about one, and none about the
+        image is."""
+        ph = make_phantom(seed, preset="hard")
+        pixels = 1.0 - ph.pixels if negative else ph.pixels
+        m = measure(Radiograph(pixels, ph.spacing_mm, None, {}))
+        assert len(m.issues) >= 4
+        assert negative == any(i.code == "inverted" for i in m.issues)
+        for issue in m.issues:
+            assert (issue.finger is None) == (issue.code in self.IMAGE_CODES), issue
+
+    def test_the_overlay_names_a_digits_warnings(self, measured):
+        from copy import deepcopy
+
+        from xrayjoints.measure import Issue
+        from xrayjoints.report import overlay_text
+
+        m = deepcopy(measured)
+        plain = overlay_text(m)
+        assert not any("check:" in line for line in plain)
+        m.issues += [
+            Issue("warning", "implausible-length", "the ring (MCP to TUFT) is 1.2 times as long"),
+            Issue("warning", "tip-in-tissue", "the ring's tip does not end in the open"),
+            Issue("warning", "side-mismatch", "the file says right but the thumb's position says"),
+        ]
+        lines = overlay_text(m)
+        ring = next(line for line in lines if line.startswith("ring:"))
+        assert ring.endswith("mm  check: implausible-length, tip-in-tissue")
+        assert [line for line in lines if not line.startswith("ring:")] == [
+            line for line in plain if not line.startswith("ring:")
+        ]
+
     def test_accuracy_on_a_phantom(self, measured, phantom):
         err, presence = _errors_mm(measured, phantom)
         assert presence.in_detected[presence.in_manual].mean() >= 0.95

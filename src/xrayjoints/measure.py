@@ -9,6 +9,7 @@ The stages are :mod:`~xrayjoints.hand` (digit mask), :mod:`~xrayjoints.axes`
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -105,6 +106,31 @@ class Issue:
     level: str  # "error" or "warning"
     code: str
     message: str
+
+    @property
+    def finger(self) -> str | None:
+        """The digit the issue is about, None for the whole image.
+
+        A digit's warning names it first ("the ring's tip ...", "the index (MCP to
+        TUFT) ...") or last ("... on the little"); a warning about the image may name
+        a digit in passing ("the file says left but the thumb's position says right").
+
+        Examples
+        --------
+        >>> Issue("warning", "tip-in-tissue", "the ring's tip does not end in the open").finger
+        'ring'
+        >>> print(Issue("warning", "side-mismatch", "the file says left but the thumb's "
+        ...             "position says right; the file's side is used").finger)
+        None
+        """
+        hit = _DIGIT_NAMED.search(self.message)
+        return None if hit is None else hit.group(1) or hit.group(2)
+
+
+#: How a digit's issue names it: at the start of its message, or at its end.
+_DIGIT_NAMED = re.compile(
+    r"^the (thumb|index|middle|ring|little)\b|\bon the (thumb|index|middle|ring|little)$"
+)
 
 
 @dataclass

@@ -31,6 +31,27 @@ def overlay_path(overlay_dir: Path, key: str) -> Path:
     return Path(overlay_dir) / (key + ".png")
 
 
+def overlay_text(m: Measurement) -> list[str]:
+    """The overlay's header: the side, then a line per finger with its J values.
+
+    A finger with warnings names their codes after its values (``check: ...``), so that
+    a doubtful finger shows at a glance; one not measured points to ``issues.csv``.
+    """
+    lengths = m.lengths_table()
+    lines = [f"side: {m.side or '?'}" + ("  (inverted)" if m.inverted else "")]
+    for finger in FINGERS:
+        g = lengths[lengths.finger == finger].set_index("segment")
+        if g.empty:
+            lines.append(f"{finger}: not measured (see issues.csv)")
+            continue
+        unit = "mm" if g["length_mm"].notna().any() else "px"
+        col = "length_mm" if unit == "mm" else "length_px"
+        vals = ", ".join(f"{s}={g.loc[s, col]:.1f}" for s in total_segments(finger) if s in g.index)
+        codes = list(dict.fromkeys(i.code for i in m.issues if i.finger == finger))
+        lines.append(f"{finger}: {vals} {unit}" + (f"  check: {', '.join(codes)}" if codes else ""))
+    return lines
+
+
 def draw_overlay(
     pixels: npt.NDArray[np.floating], m: Measurement, *, max_side: int = 1200
 ) -> bytes:
@@ -63,20 +84,8 @@ def draw_overlay(
         x, y = round(lm.x * scale), round(lm.y * scale)
         cv2.circle(canvas, (x, y), 3, c, -1, cv2.LINE_AA)
         cv2.putText(canvas, lm.name, (x + 5, y + 3), font, fs, c, th, cv2.LINE_AA)
-    lengths = m.lengths_table()
-    lines = [f"side: {m.side or '?'}" + ("  (inverted)" if m.inverted else "")]
-    for finger in FINGERS:
-        g = lengths[lengths.finger == finger].set_index("segment")
-        segs = total_segments(finger)
-        if g.empty:
-            lines.append(f"{finger}: not measured (see issues.csv)")
-            continue
-        unit = "mm" if g["length_mm"].notna().any() else "px"
-        col = "length_mm" if unit == "mm" else "length_px"
-        vals = ", ".join(f"{s}={g.loc[s, col]:.1f}" for s in segs if s in g.index)
-        lines.append(f"{finger}: {vals} {unit}")
     y0 = 16
-    for text in lines:
+    for text in overlay_text(m):
         # a dark outline from the same thin glyphs shifted by a pixel (a thicker stroke would
         # advance each glyph further and smear the outline to the right)
         for dx, dy in ((-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (1, 1), (-1, 1), (1, -1)):
