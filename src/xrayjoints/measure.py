@@ -128,9 +128,7 @@ class Issue:
 
 
 #: How a digit's issue names it: at the start of its message, or at its end.
-_DIGIT_NAMED = re.compile(
-    r"^the (thumb|index|middle|ring|little)\b|\bon the (thumb|index|middle|ring|little)$"
-)
+_DIGIT_NAMED = re.compile(rf"^the ({'|'.join(FINGERS)})\b|\bon the ({'|'.join(FINGERS)})$")
 
 
 @dataclass
