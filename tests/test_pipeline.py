@@ -969,9 +969,63 @@ class TestAxes:
                 skeleton_graph(pruned_image(ours, skel, spurs)), skans.prune_paths(spurs)
             )
 
+    def test_skeletonize_is_scikit_images_on_every_4x4_image(self):
+        """axes.skeletonize gives skimage.morphology.skeletonize's skeleton on all 65536."""
+        from skimage.morphology import skeletonize as skimages
+
+        from xrayjoints.axes import skeletonize
+
+        codes = np.arange(2**16)
+        images = ((codes[:, None] >> np.arange(16)) & 1).astype(bool).reshape(-1, 4, 4)
+        differ = [
+            c
+            for c, a in zip(codes, images, strict=True)
+            if not np.array_equal(skeletonize(a), skimages(a))
+        ]
+        assert differ == []
+
+    @given(st.integers(0, 2**32 - 1))
+    @settings(max_examples=60, deadline=None)
+    def test_skeletonize_is_scikit_images(self, seed):
+        """The same on random shapes: speckle, blobs, thick strokes and rings, any size."""
+        from skimage.morphology import skeletonize as skimages
+
+        from xrayjoints.axes import skeletonize
+
+        rng = np.random.default_rng(seed)
+        h, w = (int(v) for v in rng.integers(1, 90, 2))
+        image = rng.random((h, w)) < rng.uniform(0.1, 0.95)
+        kind = seed % 3
+        if kind == 1:  # blobs
+            blurred = cv2.GaussianBlur(image.astype(np.float32), (0, 0), rng.uniform(0.7, 4.0))
+            image = blurred > 0.5
+        elif kind == 2 and min(h, w) > 12:  # strokes and rings, as digits are
+            img = np.zeros((h, w), np.uint8)
+            for _ in range(rng.integers(1, 6)):
+                a, b = rng.integers(0, (w, h), 2), rng.integers(0, (w, h), 2)
+                cv2.line(
+                    img, (int(a[0]), int(a[1])), (int(b[0]), int(b[1])), 1, int(rng.integers(1, 15))
+                )
+            image = img.astype(bool)
+        np.testing.assert_array_equal(skeletonize(image), skimages(image))
+
+    @pytest.mark.parametrize(
+        ("seed", "preset", "log"), [(7, "hard", False), (11, "realistic", True)]
+    )
+    def test_skeletonize_of_a_hand_is_scikit_images(self, seed, preset, log):
+        """And on the digits' masks of phantom hands (a palm takes dozens of iterations)."""
+        from skimage.morphology import skeletonize as skimages
+
+        from xrayjoints.axes import skeletonize
+
+        mask = digit_mask(make_phantom(seed, preset=preset).pixels, log_scale=log).mask
+        ours = skeletonize(mask)
+        np.testing.assert_array_equal(ours, skimages(mask))
+        assert 500 < ours.sum() < 0.1 * mask.sum()
+
     def test_skeleton_of_the_masks_box_is_the_whole_images(self):
         """find_tips skeletonises the mask's bounding box: the same skeleton as the image's."""
-        from skimage.morphology import skeletonize
+        from xrayjoints.axes import skeletonize
 
         hm = digit_mask(make_phantom(7, preset="realistic", spacing_mm=SPACING).pixels)
         rows, cols = np.flatnonzero(hm.mask.any(axis=1)), np.flatnonzero(hm.mask.any(axis=0))

@@ -10,7 +10,8 @@ when they first need it, so that reading a table does not import numba.
 
 - :func:`bilinear`: the loop of :func:`xrayjoints.joints.sample_image`;
 - :func:`bone_centre`: :func:`xrayjoints.joints.bone_centre` on its edge pairs;
-- :func:`sample_f32` and :func:`run_track`: the loop of :func:`xrayjoints.axes.track_axis`.
+- :func:`sample_f32` and :func:`run_track`: the loop of :func:`xrayjoints.axes.track_axis`;
+- :func:`thin`: the loop of :func:`xrayjoints.axes.skeletonize`.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["bilinear", "bone_centre", "run_track", "sample_f32"]
+__all__ = ["bilinear", "bone_centre", "run_track", "sample_f32", "thin"]
 
 
 def _jit(fn):
@@ -177,3 +178,73 @@ def run_track(img, pr, pc, dr, dc, width, step, n_steps, guide, offs, il, ir, wt
         count += 1
     state[0], state[1], state[2], state[3] = pr, pc, dr, dc
     return count
+
+
+@_jit
+def thin(image, lut):
+    """Thinning of the boolean `image` by the neighbourhood table `lut` (see ``skeletonize``).
+
+    Zhang and Suen's two sub-iterations, each parallel: every pixel is judged on the state
+    the sub-iteration began with, then all that go are removed, until a whole iteration
+    removes nothing. Value 1 of the table removes a pixel in the first, 2 in the second, 3
+    in both, 0 never (as a pixel whose eight neighbours are all set). So only the pixels
+    with a background neighbour are judged (``todo``): the list starts with the border of
+    the image's objects, loses the pixels removed and takes in their set neighbours.
+    """
+    nr, nc = image.shape
+    w = nc + 2
+    sk = np.zeros((nr + 2) * w, np.uint8)  # (a background frame: no border cases)
+    for r in range(nr):
+        for c in range(nc):
+            if image[r, c]:
+                sk[(r + 1) * w + c + 1] = 1
+    offs = np.array([-w - 1, -w, -w + 1, 1, w + 1, w, w - 1, -1])  # the table's bit order
+    listed = np.zeros(sk.size, np.uint8)
+    todo = np.empty(sk.size, np.int64)
+    m = 0
+    for p in range(w, sk.size - w):
+        if sk[p]:
+            for k in range(8):
+                if sk[p + offs[k]] == 0:
+                    listed[p] = 1
+                    todo[m] = p
+                    m += 1
+                    break
+    gone = np.empty(sk.size, np.int64)
+    removed = True
+    while removed:
+        removed = False
+        for sub in range(2):
+            g = 0
+            for i in range(m):
+                p = todo[i]
+                code = 0
+                for k in range(8):
+                    code += sk[p + offs[k]] << k
+                v = lut[code]
+                if v == 3 or v == sub + 1:
+                    gone[g] = p
+                    g += 1
+            if g == 0:
+                continue
+            removed = True
+            for i in range(g):
+                sk[gone[i]] = 0
+            kept = 0
+            for i in range(m):
+                if sk[todo[i]]:
+                    todo[kept] = todo[i]
+                    kept += 1
+            m = kept
+            for i in range(g):
+                for k in range(8):
+                    q = gone[i] + offs[k]
+                    if sk[q] and not listed[q]:
+                        listed[q] = 1
+                        todo[m] = q
+                        m += 1
+    out = np.zeros((nr, nc), np.bool_)
+    for r in range(nr):
+        for c in range(nc):
+            out[r, c] = sk[(r + 1) * w + c + 1] == 1
+    return out

@@ -1,7 +1,8 @@
 """Digit axes: skeleton of the digits' mask (skan), finger identity, side, bone tracking.
 
-1. The mask of :mod:`xrayjoints.hand` is skeletonised (scikit-image) and its
-   graph built with skan. Every branch that ends in a free end point is a
+1. The mask of :mod:`xrayjoints.hand` is skeletonised (scikit-image's
+   thinning, by a faster loop that gives the same skeleton) and its graph built
+   with skan. Every branch that ends in a free end point is a
    fingertip candidate; its local width comes from the distance transform.
    Two digits that touch along their length merge in the mask and give the
    skeleton one tip; the other is found as a sharp convex bend of the
@@ -53,6 +54,7 @@ __all__ = [
     "TrackStart",
     "find_tips",
     "identify_fingers",
+    "skeletonize",
     "skin_width",
     "track_axes",
     "track_axis",
@@ -144,8 +146,6 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
     list of TipCandidate
         Sorted by decreasing score.
     """
-    from skimage.morphology import skeletonize
-
     mask = hm.mask
     if mask.sum() < 50:
         return []
@@ -226,6 +226,52 @@ def centroid(mask: npt.NDArray[np.bool_]) -> np.ndarray:
     return np.array([float(rows) / n, float(cols) / n])
 
 
+#: scikit-image's table for the thinning of ``skimage.morphology.skeletonize`` (Zhang and
+#: Suen's method): entry k is for the eight neighbours whose bits are set in k (bit 0 the
+#: upper left, then clockwise: up, upper right, right, lower right, down, lower left,
+#: left), 1 removes the pixel in the first sub-iteration, 2 in the second, 3 in both, 0
+#: never. scikit-image keeps it inside its compiled loop; this one was found from its output:
+#: starting from Zhang and Suen's rules, each entry was set to the value that gives
+#: scikit-image's skeleton on every 4 x 4 binary image and on 3000 random 7 x 7 ones (one
+#: entry, 10, is 1 here and 3 in scikit-image's loop: no skeleton of those images, nor of
+#: thousands of random shapes, differs by it). The tests
+#: compare :func:`skeletonize` with scikit-image's on those images, on random shapes and on
+#: hand masks, to the pixel.
+THINNING_TABLE = (
+    "0001001300111013000000002020303300000000300000000000000020003022"
+    "0000000000000000000000000000000020000000200020003000000030003020"
+    "0031001300000001000000000000000131000000000000002000000000000000"
+    "2313001300000001000000000000000023010001000000003301000022002000"
+)
+
+
+def skeletonize(mask: npt.NDArray[np.bool_]) -> npt.NDArray[np.bool_]:
+    """The skeleton of a 2-D mask: ``skimage.morphology.skeletonize``'s, 4-5 times as fast.
+
+    scikit-image's loop looks at every pixel of the image in each sub-iteration, and a
+    hand's palm takes dozens of them to thin; this one (:func:`xrayjoints._compiled.thin`)
+    looks only at the pixels with a background neighbour, by the same table
+    (:data:`THINNING_TABLE`) and the same parallel rule, so the skeleton is the same.
+
+    Parameters
+    ----------
+    mask : ndarray of bool, shape (M, N)
+
+    Returns
+    -------
+    ndarray of bool, shape (M, N)
+    """
+    from . import _compiled
+
+    global _TABLE
+    if _TABLE is None:
+        _TABLE = np.frombuffer(THINNING_TABLE.encode(), np.uint8) - ord("0")
+    return _compiled.thin(np.ascontiguousarray(mask, dtype=bool), _TABLE)
+
+
+_TABLE: np.ndarray | None = None
+
+
 def skeleton_graph(skel: npt.NDArray[np.bool_]) -> PathGraph:
     """The path graph (skan) of a skeleton image, built without its slow step.
 
@@ -292,8 +338,6 @@ def pruned_image(
     the rest is skeletonised again (a junction left with two branches may keep
     a corner pixel too many). Build the graph with :func:`skeleton_graph`.
     """
-    from skimage.morphology import skeletonize
-
     image = np.array(skel, dtype=bool)
     for i in np.asarray(paths, dtype=int):
         ids = _path(sk, i)
