@@ -225,17 +225,17 @@ def thin(image, lut):
                 if v == 3 or v == sub + 1:
                     gone[g] = p
                     g += 1
-            if g == 0:
-                continue
-            removed = True
+                elif v == 0:  # it stays as long as its neighbourhood does
+                    listed[p] = 0
             for i in range(g):
                 sk[gone[i]] = 0
             kept = 0
             for i in range(m):
-                if sk[todo[i]]:
+                if sk[todo[i]] and listed[todo[i]]:
                     todo[kept] = todo[i]
                     kept += 1
             m = kept
+            removed = removed or g > 0
             for i in range(g):
                 for k in range(8):
                     q = gone[i] + offs[k]
