@@ -1176,6 +1176,36 @@ class TestJoints:
             assert got is not None
             assert np.hypot(*(got - tip)) < 3.0
 
+    def test_tuft_on_the_bone_line_stops_short_of_the_skin(self):
+        """The skin's edge just beyond a faint bone end is the steeper fall: not the tuft."""
+        import math
+
+        import cv2
+
+        from xrayjoints.joints import TUFT_FROM_SKIN, tuft_on_bone_line
+
+        width = 80.0
+        joint = np.array([300.0, 200.0])
+        u = np.array([-math.cos(math.radians(20.0)), math.sin(math.radians(20.0))])
+
+        def at(d: float) -> tuple[int, int]:
+            p = joint + d * u
+            return round(p[1]), round(p[0])
+
+        img = np.full((400, 400), 0.05, np.float32)
+        cv2.line(img, at(-60.0), at(66.0), 0.35, 64)  # the pulp: its round end at 98 px
+        cv2.line(img, at(-60.0), at(70.0), 0.5, 32)  # the phalanx, faint on it
+        cv2.circle(img, at(70.0), 12, 0.5, -1)  # its tip at 82 px
+        img = cv2.GaussianBlur(img, (0, 0), 1.5)
+        tuft, skin = joint + 82.0 * u, joint + 98.0 * u  # (on the drawn line)
+        found = joint + np.array([-85.0, 0.0])  # on a straight axis, off the bone's side
+        blind = tuft_on_bone_line(img, joint, found, width)
+        assert blind is not None and np.dot(blind - joint, u) > 92.0  # (the skin's round end)
+        aimed = tuft_on_bone_line(img, joint, found, width, skin=skin)
+        assert aimed is not None and np.hypot(*(aimed - tuft)) < 0.12 * width
+        assert np.dot(aimed - joint, u) == pytest.approx(82.0, abs=3.0)  # the bone's end
+        assert np.dot(skin - aimed, u) > TUFT_FROM_SKIN * width
+
     def test_impossible_proportions_are_not_reported(self):
         # the MCP's dip unseen: a dip 0.2 widths proximal to the PIP would give J1/J = 0.05
         prof, _w = self._profile([180, 450, 470])
@@ -2480,6 +2510,32 @@ def test_real_film_turned_60_degrees_two_against_two(real_data, monkeypatch, rul
         monkeypatch.setattr(M, "_THUMB_BONES", np.inf)  # (no thumb to decide)
     m = measure(Radiograph(px, None, None, {}))
     assert (_share_within_3pct(m, manual, "1555.png") >= 0.55) == rule  # (11 of 19)
+
+
+@pytest.mark.parametrize("rule", [True, False])
+def test_real_thumb_tuft_shifted_half_a_pixel_stays_on_the_bone(real_data, monkeypatch, rule):
+    """RSNA 1932 shifted by half a pixel (as scripts/bench_robustness.py's ``shift``): the
+    thumb's tuft re-aimed on its distal phalanx's line took the skin's edge (level with the TIP,
+    9 px beside it), 19 px distal of where the film as stored has it (thumb 5.0 % -> 12.3 %
+    off). The search now stops 0.08 widths inside the skin."""
+    import xrayjoints.joints as J
+    from xrayjoints.io import load_radiograph
+
+    base = real_data / "rsna"
+    px = np.asarray(load_radiograph(base / "images" / "1932.png").pixels, np.float32)
+    shift = np.float32([[1, 0, 0.5], [0, 1, 0.5]])
+    px = cv2.warpAffine(
+        px, shift, px.shape[::-1], flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+    )
+    if not rule:
+        monkeypatch.setattr(J, "TUFT_FROM_SKIN", -np.inf)
+    table = measure(Radiograph(px, None, None, {})).landmarks_table("1932.png")
+    thumb = table[table.finger == "thumb"].set_index("landmark")
+    manual = pd.read_csv(base / "landmarks.csv").query("image == '1932.png' and finger == 'thumb'")
+    manual = manual.set_index("landmark")
+    off = np.hypot(*(thumb.loc["TUFT", ["x", "y"]] - manual.loc["TUFT", ["x", "y"]] - 0.5))
+    skin = np.hypot(*(thumb.loc["TUFT", ["x", "y"]] - thumb.loc["TIP", ["x", "y"]]))
+    assert (off < 10.0 and skin > 10.0) == rule  # (8 px off, 17 px from the TIP; 24 and 9)
 
 
 def test_real_film_turned_45_degrees_loses_its_edge(real_data):

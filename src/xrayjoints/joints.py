@@ -793,6 +793,10 @@ TUFT_REAIM_DEG = 6.0
 #: ... and when the bone's middle lies on a line to within this share of a width (RMS).
 TUFT_LINE_SCATTER = 0.015
 
+#: ... and it lies at least this far inside the skin (widths; as on the profile, where the
+#: TUFT is looked for from 0.08 widths inside the skin's edge)
+TUFT_FROM_SKIN = 0.08
+
 
 def _bone_line(
     pixels: npt.NDArray[np.floating],
@@ -828,6 +832,7 @@ def tuft_on_bone_line(
     joint: np.ndarray,
     tuft: np.ndarray,
     width: float,
+    skin: np.ndarray | None = None,
 ) -> np.ndarray | None:
     """The distal phalanx's tip on the bone's own line, when the axis runs off its side.
 
@@ -841,7 +846,9 @@ def tuft_on_bone_line(
     tuft is looked for again along it: the steepest fall of brightness near
     the old tuft's station. (``measure`` does this for thumbs only: fingers
     are seen face on, and on a small film their short distal phalanx's line
-    is too uncertain.)
+    is too uncertain.) With the fingertip's point on the skin (`skin`, the
+    ``TIP``), the search stops :data:`TUFT_FROM_SKIN` widths short of it: the
+    skin's own edge, often the steeper fall, is not the bone's end.
 
     Returns
     -------
@@ -880,7 +887,10 @@ def tuft_on_bone_line(
     # the steepest fall near the old tuft's station (the bone's end; the skin's edge or a
     # neighbour's, further out, is not it)
     a = int(np.searchsorted(s, 0.5 * length - 0.3 * width))
-    b = int(np.searchsorted(s, 0.5 * length + 0.3 * width))
+    far = 0.5 * length + 0.3 * width
+    if skin is not None:
+        far = min(far, float(np.dot(np.asarray(skin, float) - mid, u)) - TUFT_FROM_SKIN * width)
+    b = int(np.searchsorted(s, far))
     i_end = a + int(np.argmin(grad[a:b])) if b > a else a
     # the bone's end: that fall, when it is a clear one (the bone stands above what lies
     # just beyond it)

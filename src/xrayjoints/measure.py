@@ -940,9 +940,14 @@ def _measure_digit(
             # (a thumb is seen obliquely in a PA view, its pulp lopsided: its axis can
             # leave the distal phalanx through the side)
             distal = next((lm for lm in landmarks if lm.name == "IP"), None)
+            tip = found.positions.get("TIP")  # (the skin's point on the axis)
             if finger == "thumb" and distal is not None:
                 aimed = tuft_on_bone_line(
-                    pixels, np.array([distal.y, distal.x]), np.array([r, col]), width
+                    pixels,
+                    np.array([distal.y, distal.x]),
+                    np.array([r, col]),
+                    width,
+                    skin=None if tip is None else np.asarray(profile.point_at(tip)),
                 )
                 if aimed is not None:
                     r, col = aimed
