@@ -233,10 +233,10 @@ def centroid(mask: npt.NDArray[np.bool_]) -> np.ndarray:
 #: never. scikit-image keeps it inside its compiled loop; this one was found from its output:
 #: starting from Zhang and Suen's rules, each entry was set to the value that gives
 #: scikit-image's skeleton on every 4 x 4 binary image and on 3000 random 7 x 7 ones (one
-#: entry, 10, is 1 here and 3 in scikit-image's loop: no skeleton of those images, nor of
-#: thousands of random shapes, differs by it). The tests
-#: compare :func:`skeletonize` with scikit-image's on those images, on random shapes and on
-#: hand masks, to the pixel.
+#: entry, 10, is 1 here and 3 in scikit-image's loop: either value gives the same skeleton of
+#: each of the 2**25 binary 5 x 5 images, and of 1.8 million random ones from 6 x 6 to
+#: 20 x 20). The tests compare :func:`skeletonize` with scikit-image's on every 4 x 4 image,
+#: on random shapes and on hand masks, to the pixel.
 THINNING_TABLE = (
     "0001001300111013000000002020303300000000300000000000000020003022"
     "0000000000000000000000000000000020000000200020003000000030003020"
