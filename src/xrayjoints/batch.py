@@ -584,12 +584,12 @@ def _warm_up() -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         # skan's compiled graph code, as the tip finder uses it
-        from .axes import branch_types, skeleton_graph, track_axis
+        from .axes import branch_types, skeleton_graph, skeletonize, track_axis
 
         tiny = np.zeros((7, 7), bool)
         tiny[3, 1:6] = True
         tiny[1:6, 3] = True
-        graph = skeleton_graph(tiny)
+        graph = skeleton_graph(skeletonize(tiny))  # (the thinning's loop: numba, as the tracker's)
         branch_types(graph), graph.distances  # (compiled on first use)
         # the axis tracker's compiled loop (numba: a few seconds, or loaded from its cache)
         track_axis(
