@@ -246,7 +246,7 @@ THINNING_TABLE = (
 
 
 def skeletonize(mask: npt.NDArray[np.bool_]) -> npt.NDArray[np.bool_]:
-    """The skeleton of a 2-D mask: ``skimage.morphology.skeletonize``'s, 4-5 times as fast.
+    """The skeleton of a 2-D mask: ``skimage.morphology.skeletonize``'s, 3-4 times as fast.
 
     scikit-image's loop looks at every pixel of the image in each sub-iteration, and a
     hand's palm takes dozens of them to thin; this one (:func:`xrayjoints._compiled.thin`)

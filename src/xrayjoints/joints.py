@@ -891,7 +891,9 @@ def tuft_on_bone_line(
     if skin is not None:
         far = min(far, float(np.dot(np.asarray(skin, float) - mid, u)) - TUFT_FROM_SKIN * width)
     b = int(np.searchsorted(s, far))
-    i_end = a + int(np.argmin(grad[a:b])) if b > a else a
+    if b <= a:
+        return None  # (the skin comes first: no bone's end on that line inside it)
+    i_end = a + int(np.argmin(grad[a:b]))
     # the bone's end: that fall, when it is a clear one (the bone stands above what lies
     # just beyond it)
     tail = vals[i_end : i_end + max(3, round(0.25 * width / step))]
