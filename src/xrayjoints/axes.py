@@ -243,6 +243,7 @@ THINNING_TABLE = (
     "0031001300000001000000000000000131000000000000002000000000000000"
     "2313001300000001000000000000000023010001000000003301000022002000"
 )
+_TABLE = np.frombuffer(THINNING_TABLE.encode(), np.uint8) - ord("0")
 
 
 def skeletonize(mask: npt.NDArray[np.bool_]) -> npt.NDArray[np.bool_]:
@@ -263,13 +264,7 @@ def skeletonize(mask: npt.NDArray[np.bool_]) -> npt.NDArray[np.bool_]:
     """
     from . import _compiled
 
-    global _TABLE
-    if _TABLE is None:
-        _TABLE = np.frombuffer(THINNING_TABLE.encode(), np.uint8) - ord("0")
     return _compiled.thin(np.ascontiguousarray(mask, dtype=bool), _TABLE)
-
-
-_TABLE: np.ndarray | None = None
 
 
 def skeleton_graph(skel: npt.NDArray[np.bool_]) -> PathGraph:
