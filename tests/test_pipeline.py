@@ -1009,6 +1009,19 @@ class TestAxes:
             image = img.astype(bool)
         np.testing.assert_array_equal(skeletonize(image), skimages(image))
 
+    def test_skeletonize_takes_any_mask_like_scikit_image(self):
+        """A 0/255 uint8 mask, a transposed (non-contiguous) view, an empty and a full one."""
+        from skimage.morphology import skeletonize as skimages
+
+        from xrayjoints.axes import skeletonize
+
+        img = np.zeros((40, 60), np.uint8)
+        cv2.line(img, (5, 5), (55, 30), 255, 7)
+        cv2.circle(img, (20, 28), 8, 255, -1)
+        for mask in (img, img.T, img[::2, 1::3], np.zeros((5, 9), bool), np.ones((6, 6), bool)):
+            np.testing.assert_array_equal(skeletonize(mask), skimages(mask.astype(bool)))
+        assert skeletonize(img).dtype == bool and skeletonize(img).sum() > 20
+
     @pytest.mark.parametrize(
         ("seed", "preset", "log"), [(7, "hard", False), (11, "realistic", True)]
     )
