@@ -1219,6 +1219,24 @@ class TestJoints:
         assert np.dot(aimed - joint, u) == pytest.approx(82.0, abs=3.0)  # the bone's end
         assert np.dot(skin - aimed, u) > TUFT_FROM_SKIN * width
 
+    @pytest.mark.parametrize(("apart", "moves_thumb"), [(0.3, True), (0.38, False)])
+    def test_growth_plate_partner_reach_is_narrower_on_the_thumb(self, apart, moves_thumb):
+        """A weaker, broader dip proximal to the chosen joint takes its place (the chosen one a
+        physis on the phalanx base) within 0.4 widths of a finger, 0.35 of the wider thumb."""
+        from xrayjoints.joints import PAIR_REACH, PAIR_REACH_THUMB, _resolve_growth_plates
+
+        width = 100.0
+        s = np.arange(0.0, 1000.0)
+        joint, partner = 400, 400 + round(apart * width)
+        strength = {joint: 1.0, partner: 0.28}  # (above PAIR_RATIO_BROAD, below PAIR_RATIO)
+        breadth = {joint: 6.0, partner: 7.0}
+        for finger, moves in (("index", True), ("thumb", moves_thumb)):
+            out = _resolve_growth_plates(
+                [joint], [joint, partner], strength, breadth, s, width, finger
+            )
+            assert out == ([partner] if moves else [joint]), finger
+        assert apart < PAIR_REACH and (apart < PAIR_REACH_THUMB) == moves_thumb
+
     def test_impossible_proportions_are_not_reported(self):
         # the MCP's dip unseen: a dip 0.2 widths proximal to the PIP would give J1/J = 0.05
         prof, _w = self._profile([180, 450, 470])
@@ -2549,6 +2567,27 @@ def test_real_thumb_tuft_shifted_half_a_pixel_stays_on_the_bone(real_data, monke
     off = np.hypot(*(thumb.loc["TUFT", ["x", "y"]] - manual.loc["TUFT", ["x", "y"]] - 0.5))
     skin = np.hypot(*(thumb.loc["TUFT", ["x", "y"]] - thumb.loc["TIP", ["x", "y"]]))
     assert (off < 10.0 and skin > 10.0) == rule  # (8 px off, 17 px from the TIP; 24 and 9)
+
+
+@pytest.mark.parametrize("rule", [True, False])
+def test_real_thumb_mcp_stays_in_its_joint_space(real_data, monkeypatch, rule):
+    """RSNA 1886: the thumb's MCP joint space was taken for a physis on the phalanx base and the
+    MCP moved to a weaker, one sample broader dip 0.38 widths proximal, in the metacarpal head
+    (40 px off, the one grossly wrong finger of the films as stored, without a warning). The
+    thumb's partners now lie within 0.35 of its width (11 px off: the annotation sits on the
+    phalanx base's epiphysis, just distal of the gap)."""
+    import xrayjoints.joints as J
+    from xrayjoints.io import load_radiograph
+
+    base = real_data / "rsna"
+    if not rule:
+        monkeypatch.setattr(J, "PAIR_REACH_THUMB", J.PAIR_REACH)
+    table = measure(load_radiograph(base / "images" / "1886.png")).landmarks_table("1886.png")
+    mcp = table.query("finger == 'thumb' and landmark == 'MCP'")[["x", "y"]].to_numpy()[0]
+    manual = pd.read_csv(base / "landmarks.csv")
+    manual = manual.query("image == '1886.png' and finger == 'thumb' and landmark == 'MCP'")
+    off = float(np.hypot(*(mcp - manual[["x", "y"]].to_numpy()[0])))
+    assert (off < 20.0) == rule  # (10.6 px; 40 px without)
 
 
 def test_real_film_turned_45_degrees_loses_its_edge(real_data):

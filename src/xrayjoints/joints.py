@@ -520,6 +520,13 @@ PAIR_RATIO_BROAD = 0.25
 #: of the noise is no evidence of a physis (a texture dip of a faint film, the noise itself).
 PAIR_NOISE = 4.0
 
+#: How far (digit widths) a joint's partner may lie: a physis is 2-5 mm from its joint, and
+#: this is 6-8 mm on a finger 15.5-19 mm wide ...
+PAIR_REACH = 0.4
+#: ... and about 7 mm on the thumb's wider 21 mm (RSNA 1886: its MCP was moved from the joint
+#: space to a dip 0.38 widths proximal, in the metacarpal head, which has no physis).
+PAIR_REACH_THUMB = 0.35
+
 
 def _breadth(dips: np.ndarray, cand: list[int]) -> dict[int, float]:
     """Width (in samples) of each candidate dip where it is deeper than half its depth."""
@@ -550,7 +557,8 @@ def _resolve_growth_plates(
 
     A physis lies 2-5 mm (0.1-0.3 of a digit's width) *distal* to each PIP,
     DIP and thumb IP and MCP on the phalanx base, so at those joints the
-    joint is the proximal dip of a pair. Around the MCP of fingers 2-5 there
+    joint is the proximal dip of a pair (partners within :data:`PAIR_REACH`
+    widths, :data:`PAIR_REACH_THUMB` on the wider thumb). Around the MCP of fingers 2-5 there
     may be three dips (physis of the metacarpal head, joint, physis of the
     proximal phalanx): the joint is the middle one. A partner is at least
     :data:`PAIR_RATIO` as strong as the chosen dip, or, proximal to it and
@@ -559,7 +567,8 @@ def _resolve_growth_plates(
     :data:`PAIR_NOISE` times the profile's noise).
     """
     out = list(picked)
-    near_lo, near_hi = 0.08 * width, 0.4 * width
+    near_lo = 0.08 * width
+    near_hi = (PAIR_REACH_THUMB if finger == "thumb" else PAIR_REACH) * width
     for k, i in enumerate(out):
         prox = [
             c
