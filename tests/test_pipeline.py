@@ -2549,7 +2549,7 @@ def test_real_thumb_tuft_shifted_half_a_pixel_stays_on_the_bone(real_data, monke
     thumb's tuft re-aimed on its distal phalanx's line took the skin's edge (level with the TIP,
     9 px beside it), 19 px distal of where the film as stored has it (thumb 5.0 % -> 12.3 %
     off). The search now stops 0.08 widths inside the skin."""
-    import xrayjoints.joints as J
+    import xrayjoints.measure as M
     from xrayjoints.io import load_radiograph
 
     base = real_data / "rsna"
@@ -2558,8 +2558,9 @@ def test_real_thumb_tuft_shifted_half_a_pixel_stays_on_the_bone(real_data, monke
     px = cv2.warpAffine(
         px, shift, px.shape[::-1], flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
     )
-    if not rule:
-        monkeypatch.setattr(J, "TUFT_FROM_SKIN", -np.inf)
+    if not rule:  # (the re-aim without the skin's limit; the profile's own TUFT keeps it)
+        aim = M.tuft_on_bone_line
+        monkeypatch.setattr(M, "tuft_on_bone_line", lambda *a, skin=None: aim(*a))
     table = measure(Radiograph(px, None, None, {})).landmarks_table("1932.png")
     thumb = table[table.finger == "thumb"].set_index("landmark")
     manual = pd.read_csv(base / "landmarks.csv").query("image == '1932.png' and finger == 'thumb'")

@@ -279,6 +279,11 @@ def _parabola_min(values: np.ndarray, s: np.ndarray, i: int) -> float:
 #: first such rise further on.
 SKIN_STEP = 0.15
 
+#: The TUFT lies at least this far (digit widths) inside the skin: on the profile, and on the
+#: distal phalanx's own line (:func:`tuft_on_bone_line`), where the skin's edge is often the
+#: steeper fall.
+TUFT_FROM_SKIN = 0.08
+
 
 def locate_landmarks(
     profile: Profile,
@@ -359,7 +364,7 @@ def locate_landmarks(
     out.confidence["TIP"] = float(np.clip((soft - bg) / (8 * noise), 0.05, 1.0))
 
     # --- TUFT: the rise from soft tissue to bone, 0.08-0.6 widths proximal to the skin
-    a, b = min(n - 2, i_skin + px(0.08)), min(n - 2, i_skin + px(0.6))
+    a, b = min(n - 2, i_skin + px(TUFT_FROM_SKIN)), min(n - 2, i_skin + px(0.6))
     i_tuft = a + int(np.argmax(grad[a : b + 1])) if b > a else a
     bone = _percentile(v[i_tuft : min(n, i_tuft + px(0.5))], 90) if i_tuft < n - 1 else soft
     # the tuft tapers to a point, so the bone ends early in the rise (40 % of the way)
@@ -801,10 +806,6 @@ def centre_on_bone(
 TUFT_REAIM_DEG = 6.0
 #: ... and when the bone's middle lies on a line to within this share of a width (RMS).
 TUFT_LINE_SCATTER = 0.015
-
-#: ... and it lies at least this far inside the skin (widths; as on the profile, where the
-#: TUFT is looked for from 0.08 widths inside the skin's edge)
-TUFT_FROM_SKIN = 0.08
 
 
 def _bone_line(
