@@ -1413,7 +1413,8 @@ class TestJoints:
     )
     @settings(max_examples=40, deadline=None)
     def test_best_combination_is_the_loop_over_every_combination(self, finger, at, st_):
-        """The joints' choice, scored for all combinations at once, is the plain loop's."""
+        """The joints' choice, scored for all combinations at once, is the plain loop's
+        (for a whole digit and for one cut by the image's edge)."""
         import math
         from itertools import combinations
 
@@ -1424,19 +1425,37 @@ class TestJoints:
         cand = list(range(len(s)))
         strength = dict(zip(cand, st_, strict=False))
         width, s_tip = 30.0, 0.0
-        best, best_score = None, -math.inf
-        for combo in combinations(cand, len(JOINTS[finger])):
-            seg = np.diff([s_tip, *[s[i] for i in combo]])
-            if np.any(seg < 0.12 * width):
-                continue
-            total = float(seg.sum())
-            rel = seg[::-1] / total
-            z2 = sum(((rel[k] - mu) / sd) ** 2 for k, (mu, sd) in enumerate(_REL_PRIOR[finger]))
-            zj = (math.log(total / width) - math.log(_J_OVER_WIDTH[finger])) / _LOG_J_SD
-            score = 1.5 * sum(math.log(strength[i] + 0.05) for i in combo) - 0.5 * (z2 + zj**2)
-            if score > best_score + 1e-9:
-                best, best_score = combo, score
-        assert _best_combination(cand, strength, s, s_tip, width, finger) == best
+        share = sum(mu for mu, _ in _REL_PRIOR[finger])  # (the proximal segments' of J)
+        for cut in (False, True):
+            best, best_score = None, -math.inf
+            for combo in combinations(cand, len(JOINTS[finger])):
+                seg = np.diff([s_tip, *[s[i] for i in combo]])
+                if np.any(seg < 0.12 * width):
+                    continue
+                if cut:  # the distal segment at least as long as the others make it
+                    seg[0] = max(seg[0], seg[1:].sum() * (1 - share) / share)
+                total = float(seg.sum())
+                rel = seg[::-1] / total
+                z2 = sum(((rel[k] - mu) / sd) ** 2 for k, (mu, sd) in enumerate(_REL_PRIOR[finger]))
+                zj = (math.log(total / width) - math.log(_J_OVER_WIDTH[finger])) / _LOG_J_SD
+                score = 1.5 * sum(math.log(strength[i] + 0.05) for i in combo) - 0.5 * (z2 + zj**2)
+                if score > best_score + 1e-9:
+                    best, best_score = combo, score
+            assert _best_combination(cand, strength, s, s_tip, width, finger, cut=cut) == best
+
+    def test_a_cut_thumb_keeps_its_joints_near_the_image_edge(self):
+        """A thumb that runs off the image just beyond its IP: with the edge taken for its
+        tip, the IP (0.3 widths from the edge) makes a distal segment far too short for the
+        priors, and the MCP and the base of the metacarpal were taken instead. Cut, the distal
+        segment is only known to be at least that long."""
+        from xrayjoints.joints import _best_combination
+
+        width = 100.0
+        s = np.array([30.0, 70.0, 200.0, 330.0])  # IP, its physis, MCP, the metacarpal's base
+        strength = {0: 1.0, 1: 0.3, 2: 1.0, 3: 0.8}
+        cand = [0, 1, 2, 3]
+        assert _best_combination(cand, strength, s, 0.0, width, "thumb") == (2, 3)
+        assert _best_combination(cand, strength, s, 0.0, width, "thumb", cut=True) == (0, 2)
 
     @staticmethod
     def _finger(width: float, bone: float, blur: float) -> tuple[np.ndarray, float]:
@@ -2589,6 +2608,32 @@ def test_real_thumb_mcp_stays_in_its_joint_space(real_data, monkeypatch, rule):
     manual = manual.query("image == '1886.png' and finger == 'thumb' and landmark == 'MCP'")
     off = float(np.hypot(*(mcp - manual[["x", "y"]].to_numpy()[0])))
     assert (off < 20.0) == rule  # (10.6 px; 40 px without)
+
+
+@pytest.mark.parametrize("rule", [True, False])
+def test_real_cut_thumb_at_another_working_size(real_data, monkeypatch, rule):
+    """DHA 3231's thumb runs off the image's side beyond its IP. Read at a working size of 460
+    px (the hand a tenth smaller in the mask, as on a film where it fills less of the image),
+    the edge was taken for its tip: the IP was put on the MCP and the MCP on the carpus (57
+    and 100 % of the length off). A cut digit's distal segment is now only known to be at
+    least as long as it looks (IP 1.4 %, MCP 2.3 % off)."""
+    import xrayjoints.joints as J
+    from xrayjoints.io import load_radiograph
+
+    base = real_data / "dha"
+    if not rule:
+        monkeypatch.setattr(J, "_open_distal", lambda seg, finger: seg)
+    m = measure(load_radiograph(base / "images" / "3231.png"), MeasureParams(work_long_side=460))
+    assert any(i.code == "finger-cut" and "thumb" in i.message for i in m.issues)
+    table = m.landmarks_table("3231.png").query("finger == 'thumb'").set_index("landmark")
+    manual = pd.read_csv(base / "landmarks.csv")
+    manual = manual.query("image == '3231.png' and finger == 'thumb'").set_index("landmark")
+    length = np.hypot(*(manual.loc["TUFT", ["x", "y"]] - manual.loc["MCP", ["x", "y"]]))
+    worst = max(
+        np.hypot(*(table.loc[lm, ["x", "y"]] - manual.loc[lm, ["x", "y"]])) / length
+        for lm in ("MCP", "IP")
+    )
+    assert (worst < 0.05) == rule  # (2.3 %; 100 % without)
 
 
 def test_real_film_turned_45_degrees_loses_its_edge(real_data):

@@ -292,6 +292,7 @@ def locate_landmarks(
     *,
     tip_index: int = 0,
     mcp_distance: float | None = None,
+    cut: bool = False,
 ) -> DigitLandmarks:
     """Find TIP, TUFT and the joints of one digit on its profile.
 
@@ -308,6 +309,9 @@ def locate_landmarks(
     mcp_distance : float, optional
         The TUFT-to-MCP distance that the hand's other fingers give for this one (pixels):
         the joints are then chosen with it as a prior too (:data:`HAND_LENGTH_SD`).
+    cut : bool, optional
+        The digit runs off the image: the "skin" found is the image's edge, and the
+        distal segment is longer than it looks (:func:`_open_distal`).
 
     Returns
     -------
@@ -407,7 +411,7 @@ def locate_landmarks(
         return out
     priors = _REL_PRIOR[finger]
     hint = None if mcp_distance is None else (s_tuft, float(mcp_distance))
-    best = _best_combination(cand, strength, s, s_tip, width, finger, hint)
+    best = _best_combination(cand, strength, s, s_tip, width, finger, hint, cut=cut)
     if best is None:
         out.warnings.append(("joints-not-found", f"no plausible joint spacing on the {finger}"))
         return out
@@ -417,6 +421,8 @@ def locate_landmarks(
     )
     names = list(joints)
     seg = np.diff([s_tip, *[s[i] for i in picked]])
+    if cut:
+        seg = _open_distal(seg[None, :], finger)[0]
     rel = seg[::-1] / seg.sum()
     z = [abs((rel[k] - mu) / sd) for k, (mu, sd) in enumerate(priors)]
     if max(z) > IMPOSSIBLE_Z:
@@ -457,6 +463,8 @@ def _best_combination(
     width: float,
     finger: str,
     hint: tuple[float, float] | None = None,
+    *,
+    cut: bool = False,
 ) -> tuple[int, ...] | None:
     """The candidate dips (distal first) that best make the digit's joints, or None.
 
@@ -466,9 +474,11 @@ def _best_combination(
     lengths (all but the last, which the others give) and the digit's length
     over its width. Segments shorter than 0.12 widths are impossible. With
     `hint` (the TUFT's arc length and the TUFT-to-MCP distance that the hand's
-    other fingers give), that distance is a prior as well. (All combinations
-    at once: at 25 candidates and three joints they are 2300, on every digit of
-    every reading.)
+    other fingers give), that distance is a prior as well. With `cut` (the digit
+    runs off the image at `s_tip`), the distal segment is only known to be at
+    least as long as it looks (:func:`_open_distal`). (All combinations at once:
+    at 25 candidates and three joints they are 2300, on every digit of every
+    reading.)
     """
     priors = _REL_PRIOR[finger]
     idx = _combinations(len(cand), len(JOINTS[finger]))
@@ -480,6 +490,8 @@ def _best_combination(
     ok = (seg >= 0.12 * width).all(axis=1)
     if not ok.any():
         return None
+    if cut:
+        seg = _open_distal(seg, finger)
     total = np.where(ok, seg.sum(axis=1), width)
     rel = seg[:, ::-1][:, : len(priors)] / total[:, None]  # J1, (J2): the last follows
     mu = np.array([m for m, _ in priors])
@@ -494,6 +506,28 @@ def _best_combination(
         prior = prior + (np.log(reach / distance) / HAND_LENGTH_SD) ** 2
     score = np.where(ok, 1.5 * evidence - 0.5 * prior, -np.inf)
     return tuple(int(i) for i in at[idx[int(np.argmax(score))]])
+
+
+def _open_distal(seg: np.ndarray, finger: str) -> np.ndarray:
+    """Segment lengths (distal first, one row per choice) of a digit cut by the image's edge.
+
+    Its distal segment ends at the edge, not at the fingertip: it is at least as
+    long as it looks, and is taken as long as the proximal segments and the
+    relative-length priors make it when that is longer (the priors then judge
+    the proximal segments' ratio alone, and the digit's length is the whole
+    digit's).
+
+    Examples
+    --------
+    >>> seg = np.array([[10.0, 60.0]])  # a thumb's IP->edge and MCP->IP (J1 0.53 of J)
+    >>> _open_distal(seg, "thumb").round(1).tolist()
+    [[53.0, 60.0]]
+    """
+    mu = sum(m for m, _ in _REL_PRIOR[finger])  # the proximal segments' share of J
+    proximal = seg[:, 1:].sum(axis=1)
+    out = seg.copy()
+    out[:, 0] = np.maximum(seg[:, 0], proximal * (1 - mu) / mu)
+    return out
 
 
 _COMBINATIONS: dict[tuple[int, int], np.ndarray] = {}

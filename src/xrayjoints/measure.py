@@ -900,7 +900,12 @@ def _measure_digit(
     arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
     s_tip = float(arc[min(tip_index, len(arc) - 1)])
     found = locate_landmarks(
-        profile, finger, width, tip_index=round(s_tip / step), mcp_distance=mcp_distance
+        profile,
+        finger,
+        width,
+        tip_index=round(s_tip / step),
+        mcp_distance=mcp_distance,
+        cut=cand.cut,
     )
     issues += [Issue("warning", code, message) for code, message in found.warnings]
     if cand.cut:  # the "skin" found is the image border: no TIP, and a TUFT only clear of it
