@@ -1092,6 +1092,40 @@ class TestJoints:
         assert found.positions["TIP"] == pytest.approx(60, abs=2)
         assert found.positions["TUFT"] == pytest.approx(85, abs=3)
 
+    @pytest.mark.parametrize("between", ["ramp", "plateau"])
+    def test_the_skin_edges_tail_is_not_the_tuft(self, between):
+        """DHA 3229's thumb read at other working sizes: the skin's edge, soft, still fell
+        more steeply where the TUFT's window starts (0.08 widths inside) than the rise onto
+        the bone further in, and the TUFT was put at the window's start, 11 px from the skin
+        (the bone's tip 45 px in). When the profile goes on rising from there up to that
+        rise, the rise is the tuft's; after a plateau (the pulp) the window's start stays."""
+        from scipy.special import erf
+
+        from xrayjoints.joints import TUFT_RAMP, smooth1d
+
+        n = 900
+        s = np.arange(n, dtype=float)
+        tuft, spread, rise = (95.0, 12.0, 0.15) if between == "ramp" else (115.0, 8.0, 0.15)
+        v = 0.1 + 0.25 * (1 + erf((s - 50) / (8 * 2**0.5))) / 2  # skin at 50, soft (8 px)
+        v += rise * (1 + erf((s - tuft) / (spread * 2**0.5))) / 2  # the rise onto the bone
+        v += np.where(s > tuft, 0.0003 * (s - tuft), 0)
+        for d in (220, 490, 770):
+            v -= 0.25 * np.exp(-0.5 * ((s - d) / 2.0) ** 2)
+        # (the premise: the steepest point of the window, 58-110, is its start; between it
+        # and the rise the slope stays above TUFT_RAMP of the rise's on the ramp only)
+        grad = np.gradient(smooth1d(v, 2.0))
+        assert np.argmax(grad[58:111]) == 0
+        j = 58 + int(np.argmax(grad[70:111])) + 12
+        assert (grad[58:j].min() > TUFT_RAMP * grad[j]) == (between == "ramp")
+        found = locate_landmarks(
+            Profile(s, v, np.column_stack([s, np.zeros(n)])), "middle", 100.0, tip_index=70
+        )
+        assert found.positions["TIP"] == pytest.approx(50, abs=3)
+        if between == "ramp":  # (40 % of the way up the rise: a little distal to its steepest)
+            assert tuft - 12 < found.positions["TUFT"] <= tuft
+        else:
+            assert found.positions["TUFT"] < 62
+
     def test_the_hands_length_prior_picks_the_mcp_it_gives(self):
         """With the TUFT-to-MCP distance the other fingers give, that MCP wins over a decoy."""
         n = 1000
@@ -2634,6 +2668,27 @@ def test_real_cut_thumb_at_another_working_size(real_data, monkeypatch, rule):
         for lm in ("MCP", "IP")
     )
     assert (worst < 0.05) == rule  # (2.3 %; 100 % without)
+
+
+@pytest.mark.parametrize("rule", [True, False])
+def test_real_thumb_tuft_beyond_a_soft_skin_edge(real_data, monkeypatch, rule):
+    """DHA 3229's thumb at a working size of 460 px: its skin's edge, soft, fell more steeply
+    where the TUFT's window starts than the rise onto the bone further in, and the TUFT was put
+    11 px inside the skin (6.6 % of the length off; at 512 px, 2.0 %). The rise onto the bone
+    goes on from the window's start, and the TUFT is now where it is at 512 px."""
+    import xrayjoints.joints as J
+    from xrayjoints.io import load_radiograph
+
+    base = real_data / "dha"
+    if not rule:
+        monkeypatch.setattr(J, "TUFT_RAMP", np.inf)
+    m = measure(load_radiograph(base / "images" / "3229.png"), MeasureParams(work_long_side=460))
+    table = m.landmarks_table("3229.png").query("finger == 'thumb'").set_index("landmark")
+    manual = pd.read_csv(base / "landmarks.csv")
+    manual = manual.query("image == '3229.png' and finger == 'thumb'").set_index("landmark")
+    length = np.hypot(*(manual.loc["TUFT", ["x", "y"]] - manual.loc["MCP", ["x", "y"]]))
+    off = np.hypot(*(table.loc["TUFT", ["x", "y"]] - manual.loc["TUFT", ["x", "y"]])) / length
+    assert (off < 0.04) == rule  # (2.0 %; 6.6 % without)
 
 
 def test_real_film_turned_45_degrees_loses_its_edge(real_data):

@@ -285,6 +285,37 @@ SKIN_STEP = 0.15
 TUFT_FROM_SKIN = 0.08
 
 
+#: The rise onto the bone goes on from the TUFT window's start when the profile's slope stays
+#: above this share of the steepest rise further in (no pulp plateau between them).
+TUFT_RAMP = 0.15
+
+
+def _tuft_rise(grad: np.ndarray, i_skin: int, a: int, b: int) -> int:
+    """Sample of the tuft's rise onto the bone: the steepest in the window `a`..`b`.
+
+    Unless that is the window's start and the start lies on the skin's falling
+    edge (the slope falls all the way from the skin's steepest point to it): a
+    soft skin edge can fall there more steeply than a gentle rise onto the bone
+    further in, and the rise is then the steepest local one inside the window,
+    when the profile goes on rising up to it (its slope never below
+    :data:`TUFT_RAMP` of that rise's). A plateau or a fall between them says
+    the pulp or the bone was reached already: the window's start stays.
+    """
+    if b <= a:
+        return a
+    i = a + int(np.argmax(grad[a : b + 1]))
+    tail = grad[i_skin : a + 2]
+    top = int(np.argmax(tail))
+    if i != a or top >= len(tail) - 2 or np.any(np.diff(tail[top:]) > 0):
+        return i
+    g = grad[a - 1 : b + 2]
+    peaks = np.flatnonzero((g[1:-1] >= g[:-2]) & (g[1:-1] >= g[2:]))
+    if not len(peaks):
+        return i
+    j = a + int(peaks[np.argmax(g[1:-1][peaks])])
+    return j if float(grad[a : j + 1].min()) > TUFT_RAMP * float(grad[j]) else i
+
+
 def locate_landmarks(
     profile: Profile,
     finger: str,
@@ -369,7 +400,7 @@ def locate_landmarks(
 
     # --- TUFT: the rise from soft tissue to bone, 0.08-0.6 widths proximal to the skin
     a, b = min(n - 2, i_skin + px(TUFT_FROM_SKIN)), min(n - 2, i_skin + px(0.6))
-    i_tuft = a + int(np.argmax(grad[a : b + 1])) if b > a else a
+    i_tuft = _tuft_rise(grad, i_skin, a, b)
     bone = _percentile(v[i_tuft : min(n, i_tuft + px(0.5))], 90) if i_tuft < n - 1 else soft
     # the tuft tapers to a point, so the bone ends early in the rise (40 % of the way)
     # searched from just inside the skin, never distal to it; no crossing: the steepest point
