@@ -25,6 +25,11 @@ Transforms:
   hand on a large detector); ``half``: downscaled 2x.
 - ``lowcontrast``: the grey range compressed to a quarter, with noise; ``gamma``: gamma 2.2;
   ``negative``: inverted (bone dark), as a PNG exported from a MONOCHROME1 image may be.
+- ``workN`` (e.g. ``work460``): the film as stored, read with a working image of N pixels on its
+  long side (``MeasureParams.work_long_side``; default 512). The digits' mask, their widths
+  and every window measured in widths then come out a little different, as they do on a film
+  where the hand fills more or less of the image: a figure that holds at 512 only was luck.
+  Not in the default set: ``--modes work400,work460,work580,work680``.
 """
 
 from __future__ import annotations
@@ -42,7 +47,7 @@ import pandas as pd
 from bench_accuracy import REAL_DEFAULT  # this script's folder is on sys.path
 from xrayjoints.errors import XrayJointsError
 from xrayjoints.io import Radiograph, load_radiograph
-from xrayjoints.measure import measure
+from xrayjoints.measure import MeasureParams, measure
 
 MODES = (
     "none,shift,blur,rot5,rot-10,rot30,rot45,rot60,rot90,rot10film,pad1.6,half,lowcontrast,gamma,"
@@ -60,7 +65,7 @@ def transform(
     """The transformed image and the manual points (x, y) moved with it."""
     h, w = px.shape
     px = px.astype(np.float32)
-    if mode == "none":
+    if mode == "none" or _work_size(mode):
         pass
     elif mode == "shift":
         m = np.float32([[1, 0, 0.5], [0, 1, 0.5]])
@@ -102,6 +107,19 @@ def transform(
     return np.ascontiguousarray(px, dtype=np.float32), x, y
 
 
+def _work_size(mode: str) -> int | None:
+    """The working size of a ``workN`` mode (None for the others)."""
+    if not mode.startswith("work"):
+        return None
+    try:
+        n = int(mode[4:])
+    except ValueError:
+        raise ValueError(f"unknown transform {mode!r}") from None
+    if n < 128:
+        raise ValueError(f"working size of {mode!r} must be at least 128")
+    return n
+
+
 def _one(job: tuple[str, str, str, str]) -> list[dict]:
     """Errors of one transformed image, one row per manual landmark."""
     root, name, key, mode = job
@@ -116,7 +134,8 @@ def _one(job: tuple[str, str, str, str]) -> list[dict]:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            det = measure(Radiograph(px, None, None, {})).landmarks_table(key)
+            params = MeasureParams(work_long_side=_work_size(mode) or 512)
+            det = measure(Radiograph(px, None, None, {}), params).landmarks_table(key)
     except XrayJointsError:
         det = pd.DataFrame(columns=["finger", "landmark", "x", "y"])
     rows = []

@@ -35,6 +35,24 @@ def test_unknown_transform_is_refused():
         transform(np.zeros((8, 8), np.float32), np.zeros(1), np.zeros(1), "mirror")
 
 
+def test_a_working_size_mode_leaves_the_film_as_stored():
+    """``workN`` reads the film as stored with another working size; a bad N is refused."""
+    from bench_robustness import _work_size
+
+    img = np.random.default_rng(0).random((40, 30)).astype(np.float32)
+    out, tx, ty = transform(img, np.array([3.0]), np.array([4.0]), "work460")
+    np.testing.assert_array_equal(out, img)
+    assert (tx.tolist(), ty.tolist(), _work_size("work460"), _work_size("rot5")) == (
+        [3.0],
+        [4.0],
+        460,
+        None,
+    )
+    for bad in ("workx", "work64"):
+        with pytest.raises(ValueError, match="work"):
+            transform(img, np.zeros(1), np.zeros(1), bad)
+
+
 def test_warnings_are_matched_with_the_fingers_measured_wrong(capsys):
     """bench_accuracy counts a finger as grossly wrong when a landmark (CMC aside) is far off
     or missing, and tells which of them carried a warning."""
