@@ -2520,6 +2520,25 @@ def test_real_images_reach_the_recorded_level(real_data):
     assert (cmc.error_mm <= 4).sum() / (manual.landmark == "CMC").sum() >= 0.7
 
 
+def test_real_dha_level_at_another_working_size(real_data):
+    """DHA read with a working image of 460 px (the hand a tenth smaller in the mask, as on a
+    film where it fills less of the image): the level reached there too. 84 of 95 points within
+    2 mm and 94 within 4 mm (80 and 90 before a cut digit's distal segment was left open and
+    the TUFT taken beyond a soft skin edge; at 512 px, 89 and 95)."""
+    from xrayjoints.io import load_radiograph, read_spacing_table
+
+    base = real_data / "dha"
+    manual = pd.read_csv(base / "landmarks.csv")
+    spacing = read_spacing_table(base / "spacing.csv")
+    params = MeasureParams(work_long_side=460)
+    keys = sorted(manual.image.unique())
+    parts = [measure(load_radiograph(base / "images" / k), params).landmarks_table(k) for k in keys]
+    err, presence = landmark_errors(pd.concat(parts), manual[manual.landmark != "CMC"], spacing)
+    n_manual = presence.in_manual.sum()
+    assert (err.error_mm <= 2).sum() / n_manual >= 0.88
+    assert (err.error_mm <= 4).sum() / n_manual >= 0.98
+
+
 def test_real_rsna_reaches_the_recorded_level(real_data):
     """RSNA films (borders, markers, rotation): share within 3 % of the finger's length."""
     from xrayjoints.io import load_radiograph
