@@ -1105,9 +1105,9 @@ class TestJoints:
 
         n = 900
         s = np.arange(n, dtype=float)
-        tuft, spread, rise = (95.0, 12.0, 0.15) if between == "ramp" else (115.0, 8.0, 0.15)
+        tuft, spread = (95.0, 12.0) if between == "ramp" else (115.0, 8.0)
         v = 0.1 + 0.25 * (1 + erf((s - 50) / (8 * 2**0.5))) / 2  # skin at 50, soft (8 px)
-        v += rise * (1 + erf((s - tuft) / (spread * 2**0.5))) / 2  # the rise onto the bone
+        v += 0.15 * (1 + erf((s - tuft) / (spread * 2**0.5))) / 2  # the rise onto the bone
         v += np.where(s > tuft, 0.0003 * (s - tuft), 0)
         for d in (220, 490, 770):
             v -= 0.25 * np.exp(-0.5 * ((s - d) / 2.0) ** 2)
@@ -1115,7 +1115,7 @@ class TestJoints:
         # and the rise the slope stays above TUFT_RAMP of the rise's on the ramp only)
         grad = np.gradient(smooth1d(v, 2.0))
         assert np.argmax(grad[58:111]) == 0
-        j = 58 + int(np.argmax(grad[70:111])) + 12
+        j = 70 + int(np.argmax(grad[70:111]))  # (the rise's steepest point)
         assert (grad[58:j].min() > TUFT_RAMP * grad[j]) == (between == "ramp")
         found = locate_landmarks(
             Profile(s, v, np.column_stack([s, np.zeros(n)])), "middle", 100.0, tip_index=70
