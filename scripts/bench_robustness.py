@@ -134,7 +134,8 @@ def _one(job: tuple[str, str, str, str]) -> list[dict]:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            params = MeasureParams(work_long_side=_work_size(mode) or 512)
+            size = _work_size(mode)
+            params = MeasureParams() if size is None else MeasureParams(work_long_side=size)
             det = measure(Radiograph(px, None, None, {}), params).landmarks_table(key)
     except XrayJointsError:
         det = pd.DataFrame(columns=["finger", "landmark", "x", "y"])
