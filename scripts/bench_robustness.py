@@ -85,11 +85,16 @@ def transform(
         px = cv2.warpAffine(px, m, (nw, nh), flags=cv2.INTER_LINEAR, borderValue=fill)
         x, y = m[0, 0] * x + m[0, 1] * y + m[0, 2], m[1, 0] * x + m[1, 1] * y + m[1, 2]
     elif mode.startswith("pad"):
-        f = float(mode[3:])
+        spec = mode[3:]
+        level = _border_level(px)
+        for suffix, at in (("dark", 1.0), ("bright", 99.0)):
+            if spec.endswith(suffix):
+                spec, level = spec[: -len(suffix)], float(np.percentile(px, at))
+        f = float(spec)
         big_h, big_w = int(h * f), int(w * f)
         y0, x0 = (big_h - h) // 2, (big_w - w) // 3
         rng = np.random.default_rng(1)
-        big = _border_level(px) + rng.normal(0, 0.004, (big_h, big_w)).astype(np.float32)
+        big = level + rng.normal(0, 0.004, (big_h, big_w)).astype(np.float32)
         big[y0 : y0 + h, x0 : x0 + w] = px
         px, x, y = big, x + x0, y + y0
     elif mode == "half":

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from xrayjoints.axes import find_tips, identify_fingers, track_axis
 from xrayjoints.compare import landmark_errors
 from xrayjoints.errors import NoHandFoundError
-from xrayjoints.hand import digit_mask, to_work
+from xrayjoints.hand import digit_mask, film_inside, to_work
 from xrayjoints.io import Radiograph
 from xrayjoints.joints import (
     JOINT_STATIONS,
@@ -253,12 +253,16 @@ class TestHand:
     def test_a_fingertip_under_a_frame_is_a_cut_digit(self, monkeypatch, phantom, rule):
         """Hard phantom 13001: a collimation frame along the top border covers the middle's
         tip. Its mask stopped short of the border and, with the bright frame beyond its end,
-        it was no fingertip; a point in the palm was named in its place, without a warning."""
+        it was no fingertip; a point in the palm was named in its place, without a warning.
+        (The frame's level runs from 0.7 to 0.9 along it, as scatter makes it: a flat frame is
+        a margin, cut off before the digits are looked for; see TestFilmInside.)"""
         import xrayjoints.axes as A
 
         px = np.array(phantom.pixels, np.float32)
         lm = phantom.landmarks.set_index(["finger", "landmark"])
-        px[: round(lm.loc[("middle", "TUFT"), "y"]) + 3] = 0.8  # over its TIP and TUFT
+        frame = np.linspace(0.7, 0.9, px.shape[1], dtype=np.float32)
+        px[: round(lm.loc[("middle", "TUFT"), "y"]) + 3] = frame  # over its TIP and TUFT
+        assert film_inside(px) is None
         if not rule:
             monkeypatch.setattr(A, "FRAME_REACH", 0.0)
         m = measure(Radiograph(px, SPACING, None, {}))
@@ -346,6 +350,74 @@ class TestHand:
         assert grid(lo, lo + span, n) is g
         with pytest.raises(ValueError, match="read-only"):
             g[0] = 1.0
+
+
+class TestFilmInside:
+    """A film smaller than the image: its uniform margins are cut off before the digits."""
+
+    @staticmethod
+    def _film(seed: int, shape: tuple[int, int]) -> np.ndarray:
+        """A textured film: every line of it steps away from any margin's level."""
+        return np.random.default_rng(seed).uniform(0.25, 0.95, shape).astype(np.float32)
+
+    @given(
+        st.integers(0, 10_000),
+        st.tuples(*[st.one_of(st.just(0.0), st.floats(0.0, 0.3))] * 4),
+        st.sampled_from([0.0, 1.0, 0.6, 0.1]),
+        st.sampled_from([0.0, 0.004]),
+        st.integers(60, 400),
+    )
+    @settings(max_examples=60, deadline=None)
+    def test_the_film_to_the_pixel_on_any_margin(self, seed, shares, level, noise, size):
+        """Pads of any widths (none on some sides; from 2 lines to 0.3 of the film's side),
+        any level (black, white, or within the film's own grey range), flat or with a
+        scanner's noise: the film's box, exactly."""
+        h, w = size, int(size * 0.8)
+        top, bottom, left, right = pads = [
+            0 if f == 0 else max(2, round(f * side))
+            for f, side in zip(shares, (h, h, w, w), strict=True)
+        ]
+        big = level + np.random.default_rng(seed + 1).normal(
+            0, noise, (h + top + bottom, w + left + right)
+        )
+        big = big.astype(np.float32)
+        big[top : top + h, left : left + w] = self._film(seed, (h, w))
+        expected = (top, top + h, left, left + w)
+        found = film_inside(big)
+        if not any(pads):
+            assert found is None
+        else:
+            assert found == expected
+
+    def test_a_flat_background_running_into_the_hand_is_no_margin(self):
+        """The film's own flat ground above the fingertips ends where a finger begins, not with
+        a step all along a line: it stays (cutting it would put the fingertips on the edge)."""
+        px = np.full((300, 240), 0.1, np.float32)
+        px[120:, 60:90] = 0.7  # a finger from row 120 down
+        px[160:, 110:140] = 0.7
+        px[250:, :] = self._film(0, (50, 240))  # the palm and the film's texture below
+        assert film_inside(px) is None
+
+    def test_a_film_filling_the_image_has_no_margin(self, phantom):
+        assert film_inside(phantom.pixels) is None
+
+    @pytest.mark.parametrize("level", [0.5, 1.0])
+    def test_a_padded_phantom_is_measured_as_unpadded(self, phantom, measured, level):
+        """A grey or a bright surround (a scanner's bed): the same landmarks, moved by the
+        pad. (The phantom's own ground is black: on black padding its edge is no step, and the
+        hand is read as a smaller one on a larger film.)"""
+        h, w = phantom.pixels.shape
+        big = np.full((h + 700, w + 300), level, np.float32)
+        big[400 : 400 + h, 100 : 100 + w] = phantom.pixels
+        m = measure(Radiograph(big, phantom.spacing_mm, None, {}))
+        assert m.meta["film_box"] == [400, 400 + h, 100, 100 + w]
+        got = m.landmarks_table("a")
+        want = measured.landmarks_table("a")
+        assert got[["finger", "landmark"]].equals(want[["finger", "landmark"]])
+        np.testing.assert_allclose(got.x, want.x + 100)
+        np.testing.assert_allclose(got.y, want.y + 400)
+        for finger, axis in m.axes.items():
+            np.testing.assert_allclose(axis.points, measured.axes[finger].points + [400, 100])
 
 
 class TestAxes:
@@ -2031,6 +2103,15 @@ class TestMeasure:
             )
             return (err.error_mm <= 2).sum() / pres.in_manual.sum()
 
+        # the flat black ground is a margin: the film is cut out of it (film_inside) and read
+        # as if it filled the image, whatever the threshold's rule
+        assert H.film_inside(big) == (y0, y0 + h, x0, x0 + w)
+        assert share() > 0.5
+        # on a surround that is not flat (a film askew, a grainy ground) the film stays in the
+        # image, and the threshold keeps half the film's texture level
+        import xrayjoints.measure as M
+
+        monkeypatch.setattr(M, "film_inside", lambda pixels: None)
         assert share() > 0.5
         monkeypatch.setattr(H, "FILM_SHARE", 0.0)  # the whole image's statistics only
         assert share() < 0.1

@@ -29,6 +29,7 @@ __all__ = [
     "corner_blobs",
     "digit_mask",
     "film_corners",
+    "film_inside",
     "film_region",
     "line_strips",
     "straight_edges",
@@ -137,6 +138,160 @@ def film_region(work: npt.NDArray[np.floating]) -> npt.NDArray[np.bool_] | None:
     if float(stats[big, cv2.CC_STAT_AREA]) / max(float(film.sum()), 1.0) < FILM_SOLIDITY:
         return None  # a hand's outline on the ground, not a film's edge
     return film.astype(bool)
+
+
+#: Samples on the long side of the grid :func:`film_inside` reads the image's margins on.
+MARGIN_SAMPLES = 512
+#: A margin's line is uniform when all but this share of its samples (or one) lie within the
+#: margin's tolerance of its level (a speck of dust, a scratch) ...
+MARGIN_OUTLIERS = 0.02
+#: ... a tolerance of this many times the 98th percentile of the outermost two lines' deviation
+#: from their median (the margin's noise, quantisation steps and all) ...
+MARGIN_NOISE = 1.5
+#: ... or this many noise sigmas (from the deviations' median), whichever is more ...
+MARGIN_SIGMAS = 4.0
+#: ... at least this (two 8-bit steps: a constant pad) and at most :data:`MARGIN_FLAT` (a side
+#: whose outermost lines vary more has no margin: it is the film itself).
+MARGIN_FLOOR = 2.0 / 255.0
+MARGIN_FLAT = 0.03
+#: The film begins with a step: on one of the three lines just inside the margin, the median
+#: sample lies this many tolerances or more from the margin's level.
+MARGIN_STEP = 2.0
+#: A margin is at most this share of the image's side.
+MARGIN_REACH = 0.35
+
+
+def _uniform(line: npt.NDArray[np.floating], level: float, tol: float) -> bool:
+    """Whether a line lies at a margin's `level`, to within `tol` (:data:`MARGIN_OUTLIERS`)."""
+    out = np.count_nonzero(np.abs(np.asarray(line, np.float32) - level) > tol)
+    return out <= max(1, MARGIN_OUTLIERS * line.size)
+
+
+def _margin_lines(
+    a: npt.NDArray[np.floating],
+) -> tuple[list[int], list[float], list[float]]:
+    """Each side's uniform margin: its line count, level and tolerance (top, bottom, left, right).
+
+    The lines from the side in that are at the level of the outermost two and as
+    flat (:data:`MARGIN_OUTLIERS`, :data:`MARGIN_NOISE`); a side whose outermost
+    lines are not flat (:data:`MARGIN_FLAT`) has none (a count of 0).
+    """
+    cuts = [0, 0, 0, 0]
+    levels = [0.0] * 4
+    tols = [0.0] * 4
+    for side, lines in enumerate((a, a[::-1], a.T, a.T[::-1])):
+        level = float(np.median(lines[:2]))
+        dev = np.abs(lines[:2] - level)
+        tol = max(
+            MARGIN_NOISE * float(np.percentile(dev, 98)),
+            MARGIN_SIGMAS * 1.4826 * float(np.median(dev)),
+            MARGIN_FLOOR,
+        )
+        if tol > MARGIN_FLAT:
+            continue
+        k, reach = 0, int(MARGIN_REACH * lines.shape[0])
+        while k < reach and _uniform(lines[k], level, tol):
+            k += 1
+        if 0 < k < reach:
+            cuts[side], levels[side], tols[side] = k, level, tol
+    return cuts, levels, tols
+
+
+def film_inside(pixels: npt.NDArray[np.floating]) -> tuple[int, int, int, int] | None:
+    """The film inside uniform margins: a film smaller than the image, padded or scanned.
+
+    From each side of the image, the lines (rows or columns) at the level of the
+    outermost ones and as flat are a margin when the lines just inside it step
+    clearly away from that level (:data:`MARGIN_STEP`): the film's edge. A margin
+    on any level is found (black padding, a scanner's bright bed, a surround at
+    the film's own grey), and the film within it is then measured as if it
+    filled the image; the film's own flat background, which runs on into the
+    hand without a step, is not a margin. What is left is searched again (a pad
+    round a scanned film's surround), up to three times.
+
+    The lines are read on a grid of about :data:`MARGIN_SAMPLES` samples on the
+    long side, and each edge is then found to the pixel at full resolution.
+
+    Parameters
+    ----------
+    pixels : ndarray, shape (M, N)
+
+    Returns
+    -------
+    (top, bottom, left, right) or None
+        The film's rows ``top:bottom`` and columns ``left:right``, in pixels;
+        None when no side has a margin.
+
+    Examples
+    --------
+    >>> film = np.random.default_rng(0).uniform(0.3, 0.9, (60, 40))
+    >>> padded = np.zeros((100, 90))
+    >>> padded[10:70, 30:70] = film
+    >>> film_inside(padded)
+    (10, 70, 30, 70)
+    """
+    h, w = pixels.shape
+    s = max(1, max(h, w) // MARGIN_SAMPLES)
+    sub = np.asarray(pixels[::s, ::s], np.float32)
+    n_r, n_c = sub.shape
+    box = [0, n_r, 0, n_c]  # (top, bottom, left, right), grid lines
+    level = [0.0] * 4  # (of the margin each side's edge was found on)
+    tol = [0.0] * 4
+    for _round in range(3):
+        t, b, lf, rt = box
+        a = sub[t:b, lf:rt]
+        if min(a.shape) < 8:
+            return None
+        cuts, levels, tols = _margin_lines(a)
+        # the step, on the span between the other sides' margins
+        keep = [0, 0, 0, 0]
+        for side, lines in enumerate((a, a[::-1], a.T, a.T[::-1])):
+            k = cuts[side]
+            if not k:
+                continue
+            lo, hi = (
+                (cuts[2], a.shape[1] - cuts[3]) if side < 2 else (cuts[0], a.shape[0] - cuts[1])
+            )
+            inside = lines[k : k + 3, lo:hi]
+            step = np.median(np.abs(inside - levels[side]), axis=1)
+            if inside.size and float(step.max()) >= MARGIN_STEP * tols[side]:
+                keep[side] = k
+                level[side], tol[side] = levels[side], tols[side]
+        if not any(keep):
+            break
+        box = [t + keep[0], b - keep[1], lf + keep[2], rt - keep[3]]
+    t, b, lf, rt = box
+    if (t, b, lf, rt) == (0, n_r, 0, n_c):
+        return None
+    # each edge to the pixel: between the margin's last grid line and the film's first
+    rows = slice(t * s, (b - 1) * s + 1)
+    cols = slice(lf * s, (rt - 1) * s + 1)
+
+    def uniform(line: np.ndarray, side: int) -> bool:
+        return _uniform(line, level[side], tol[side])
+
+    top, bottom, left, right = 0, h, 0, w
+    if t:
+        top = next(
+            (i for i in range((t - 1) * s + 1, t * s) if not uniform(pixels[i, cols], 0)), t * s
+        )
+    if b < n_r:
+        last = next(
+            (i for i in range(b * s - 1, (b - 1) * s, -1) if not uniform(pixels[i, cols], 1)),
+            (b - 1) * s,
+        )
+        bottom = last + 1
+    if lf:
+        left = next(
+            (i for i in range((lf - 1) * s + 1, lf * s) if not uniform(pixels[rows, i], 2)), lf * s
+        )
+    if rt < n_c:
+        last = next(
+            (i for i in range(rt * s - 1, (rt - 1) * s, -1) if not uniform(pixels[rows, i], 3)),
+            (rt - 1) * s,
+        )
+        right = last + 1
+    return top, bottom, left, right
 
 
 def film_corners(film: npt.NDArray[np.bool_]) -> npt.NDArray[np.float64] | None:

@@ -29,7 +29,7 @@ from .axes import (
     track_axes,
 )
 from .errors import NoHandFoundError
-from .hand import HandMask, _percentile, digit_mask
+from .hand import HandMask, _percentile, digit_mask, film_inside
 from .io import Radiograph
 from .joints import (
     JOINT_STATIONS,
@@ -294,10 +294,29 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
     pixels = np.asarray(radiograph.pixels, dtype=np.float32)
     if pixels.ndim != 2 or min(pixels.shape) < 32:
         raise NoHandFoundError(f"the image is too small to hold a hand ({pixels.shape})")
+    # a film smaller than the image (padded, or scanned on a larger bed) is read as if it
+    # filled it: the digits' mask is found by sizes and statistics relative to the image
+    box = film_inside(pixels)
+    if box is not None:
+        top, bottom, left, right = box
+        pixels = np.ascontiguousarray(pixels[top:bottom, left:right])
     skew = _skewness(pixels)  # (once: every reading below asks for it)
     result = _measure_readings(radiograph, pixels, params, skew)
     result.issues += _tips_in_tissue(result, pixels)
+    if box is not None:
+        result = _shifted(result, top, left)
+        result.meta["film_box"] = list(box)
     return result
+
+
+def _shifted(m: Measurement, dy: int, dx: int) -> Measurement:
+    """`m` with its landmarks and axes moved by `dy` rows and `dx` columns."""
+    m.landmarks = [
+        Landmark(lm.finger, lm.name, lm.x + dx, lm.y + dy, lm.confidence) for lm in m.landmarks
+    ]
+    for axis in m.axes.values():
+        axis.points = axis.points + np.array([dy, dx], dtype=float)
+    return m
 
 
 def _measure_readings(
