@@ -21,8 +21,11 @@ Transforms:
 - ``rotA`` (e.g. ``rot10``, ``rot-30``): turned by A degrees on a canvas filled with the
   film's own border level; ``rotAfilm``: the same on a dark surround, so that the film's
   edges and corners lie inside the image, as on a film scanned askew.
-- ``padF`` (e.g. ``pad1.6``): the film placed on a background F times its size (a small
-  hand on a large detector); ``half``: downscaled 2x.
+- ``padF`` (e.g. ``pad1.6``): the film placed on a background F times its size, at the film's
+  own border level (a small hand on a large detector: where the film's ground is at that level,
+  no edge shows); ``padFdark`` / ``padFbright``: the same at the film's 1st / 99th percentile
+  (black padding, a scanner's bright bed: the film's edges show all round); ``half``:
+  downscaled 2x.
 - ``lowcontrast``: the grey range compressed to a quarter, with noise; ``gamma``: gamma 2.2;
   ``negative``: inverted (bone dark), as a PNG exported from a MONOCHROME1 image may be.
 - ``workN`` (e.g. ``work460``): the film as stored, read with a working image of N pixels on its
@@ -50,8 +53,8 @@ from xrayjoints.io import Radiograph, load_radiograph
 from xrayjoints.measure import MeasureParams, measure
 
 MODES = (
-    "none,shift,blur,rot5,rot-10,rot30,rot45,rot60,rot90,rot10film,pad1.6,half,lowcontrast,gamma,"
-    "negative"
+    "none,shift,blur,rot5,rot-10,rot30,rot45,rot60,rot90,rot10film,pad1.6,pad1.6dark,pad1.6bright,"
+    "half,lowcontrast,gamma,negative"
 ).split(",")
 
 

@@ -26,8 +26,23 @@ def test_points_move_with_the_image(mode):
     for xi, yi in zip(tx, ty, strict=True):
         r, c = round(yi), round(xi)
         patch = out[r - 1 : r + 2, c - 1 : c + 2]
-        ground = float(np.median(out))
+        ground = float(np.median(out[r - 8 : r + 9, c - 8 : c + 9]))  # (the film round it)
         assert patch.max() - ground > 0.5 * (out.max() - ground), (mode, xi, yi)
+
+
+@pytest.mark.parametrize("suffix", ["", "dark", "bright"])
+def test_a_pad_lies_round_the_film_at_its_level(suffix):
+    """``padF`` at the film's border level, ``padFdark`` / ``padFbright`` at its 1st / 99th
+    percentile; the film itself is left as it was."""
+    img = np.full((100, 90), 0.1, np.float32)
+    img[10:90, 10:80] = np.linspace(0.3, 0.9, 70, dtype=np.float32)
+    level = {"": 0.1, "dark": np.percentile(img, 1), "bright": np.percentile(img, 99)}[suffix]
+    out, tx, ty = transform(img, np.array([0.0]), np.array([0.0]), "pad1.5" + suffix)
+    y0, x0 = round(ty[0]), round(tx[0])
+    assert out.shape == (150, 135)
+    np.testing.assert_array_equal(out[y0 : y0 + 100, x0 : x0 + 90], img)
+    pad = np.r_[out[:y0].ravel(), out[y0 + 100 :].ravel()]
+    assert abs(float(np.median(pad)) - level) < 0.002
 
 
 def test_unknown_transform_is_refused():
