@@ -28,7 +28,7 @@ from xrayjoints.joints import (
     sample_profile,
     skin_edges,
 )
-from xrayjoints.measure import MeasureParams, measure
+from xrayjoints.measure import Issue, MeasureParams, measure
 from xrayjoints.stats import lengths_from_landmarks
 from xrayjoints.synth import make_phantom
 
@@ -2243,6 +2243,26 @@ class TestMeasure:
         ]
         assert flagged == ([] if finger == "thumb" else [finger])
 
+    @pytest.mark.parametrize("lost", [2, 3])
+    def test_digits_measured_where_most_were_lost_are_flagged(self, measured, lost):
+        """Where three of the five digits are missing or without joints, each digit still
+        measured gets a ``partial-reading`` warning (nothing checks its identity or length);
+        with two lost, the others vouch for the rest."""
+        from copy import deepcopy
+
+        from xrayjoints.measure import _partial_reading
+
+        assert _partial_reading(measured) == []
+        m = deepcopy(measured)
+        gone = ["ring", "little", "thumb"][:lost]
+        m.landmarks = [lm for lm in m.landmarks if lm.finger not in gone[1:]]
+        m.issues = [
+            Issue("warning", "joints-not-found", f"no plausible joint spacing on the {gone[0]}")
+        ]
+        m.issues += [Issue("warning", "finger-missing", f"the {f} was not found") for f in gone[1:]]
+        flagged = [i.finger for i in _partial_reading(m)]
+        assert flagged == ([] if lost < 3 else ["index", "middle"])
+
     def test_two_fingers_that_touch_along_their_length_are_both_measured(self):
         """Realistic phantom 31038: index and middle touch along their whole length, one wide
         digit in the mask whose skeleton ends at the middle's tip. The index's tip is a bend of
@@ -2657,6 +2677,25 @@ def _turned(real_data, name, key, angle):
     manual = manual[(manual.image == key) & (manual.landmark != "CMC")]
     xy = manual[["x", "y"]].to_numpy(float) @ rot[:, :2].T + rot[:, 2]
     return px, manual.assign(x=xy[:, 0], y=xy[:, 1])
+
+
+def test_real_film_turned_30_degrees_read_in_part_is_flagged(real_data):
+    """DHA 5245 turned 30 degrees: the film's bright top, brought inside the image, hides the
+    fingertips; three digits are lost and the middle is taken along the film's edge, 155 % off,
+    with no warning of its own. It is flagged as part of a partial reading."""
+    px, manual = _turned(real_data, "dha", "5245.png", 30)
+    m = measure(Radiograph(px, None, None, {}))
+    lost = {i.finger for i in m.issues if i.code in ("finger-missing", "joints-not-found")}
+    assert len(lost) >= 3
+    flagged = {i.finger for i in m.issues if i.code == "partial-reading"}
+    measured = {lm.finger for lm in m.landmarks} - lost
+    assert flagged == measured and "middle" in flagged
+    # (the premise: the middle is grossly wrong, and nothing else said so)
+    man = manual[manual.finger == "middle"].set_index("landmark")
+    got = m.landmarks_table("a").query("finger == 'middle'").set_index("landmark")
+    length = np.hypot(*(man.loc["TUFT", ["x", "y"]] - man.loc["MCP", ["x", "y"]]))
+    assert np.hypot(*(got.loc["MCP", ["x", "y"]] - man.loc["MCP", ["x", "y"]])) > 0.15 * length
+    assert [i.code for i in m.issues if i.finger == "middle"] == ["partial-reading"]
 
 
 def _share_within_3pct(m, manual, key):

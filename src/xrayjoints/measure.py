@@ -303,10 +303,44 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
     skew = _skewness(pixels)  # (once: every reading below asks for it)
     result = _measure_readings(radiograph, pixels, params, skew)
     result.issues += _tips_in_tissue(result, pixels)
+    result.issues += _partial_reading(result)
     if box is not None:
         result = _shifted(result, top, left)
         result.meta["film_box"] = list(box)
     return result
+
+
+#: A reading that measured a digit where at least this many of the hand's digits were missing
+#: or without joints (``finger-missing``, ``joints-not-found``) is a partial one.
+PARTIAL_FAILED = 3
+
+
+def _partial_reading(m: Measurement) -> list[Issue]:
+    """A ``partial-reading`` warning for each digit measured in a reading that lost most others.
+
+    Where :data:`PARTIAL_FAILED` of the five digits were not found or gave no
+    joints, the image was mostly not read as a hand (a band of film taken for
+    the digits, a hand turned far, a faded film), and nothing checks the
+    remaining ones: neither their identity (they are named by their place
+    among the digits found) nor their lengths against the hand's. On the
+    robustness copies of the real films (17 copies of 23 films), this flags 6 fingers,
+    4 of them more than 15 % off, 3 of those with no other warning.
+    """
+    failed = {
+        i.finger for i in m.issues if i.code in ("finger-missing", "joints-not-found") and i.finger
+    }
+    if len(failed) < PARTIAL_FAILED:
+        return []
+    measured = [f for f in FINGERS if f not in failed and any(lm.finger == f for lm in m.landmarks)]
+    return [
+        Issue(
+            "warning",
+            "partial-reading",
+            f"the {f} was measured where {len(failed)} of the hand's five digits were not: "
+            "which digit it is, and its lengths, are unconfirmed",
+        )
+        for f in measured
+    ]
 
 
 def _shifted(m: Measurement, dy: int, dx: int) -> Measurement:
