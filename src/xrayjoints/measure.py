@@ -297,6 +297,8 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
     # a film smaller than the image (padded, or scanned on a larger bed) is read as if it
     # filled it: the digits' mask is found by sizes and statistics relative to the image
     box = film_inside(pixels)
+    if box is not None and min(box[1] - box[0], box[3] - box[2]) < 32:
+        box = None  # (a speck on a blank image: read whole, and found to hold no hand)
     if box is not None:
         top, bottom, left, right = box
         pixels = np.ascontiguousarray(pixels[top:bottom, left:right])
