@@ -15,6 +15,7 @@ resolution whose long side is about 512 pixels.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import cv2
@@ -267,30 +268,20 @@ def film_inside(pixels: npt.NDArray[np.floating]) -> tuple[int, int, int, int] |
     rows = slice(t * s, (b - 1) * s + 1)
     cols = slice(lf * s, (rt - 1) * s + 1)
 
-    def uniform(line: np.ndarray, side: int) -> bool:
-        return _uniform(line, level[side], tol[side])
+    def edge(g: int, far: bool, side: int, line: Callable[[int], np.ndarray]) -> int:
+        # the film's first pixel line after the margin's `g` grid lines (from the far side:
+        # the line after the film's last)
+        span = range(g * s - 1, (g - 1) * s, -1) if far else range((g - 1) * s + 1, g * s)
+        at = next(
+            (i for i in span if not _uniform(line(i), level[side], tol[side])),
+            (g - 1) * s if far else g * s,
+        )
+        return at + 1 if far else at
 
-    top, bottom, left, right = 0, h, 0, w
-    if t:
-        top = next(
-            (i for i in range((t - 1) * s + 1, t * s) if not uniform(pixels[i, cols], 0)), t * s
-        )
-    if b < n_r:
-        last = next(
-            (i for i in range(b * s - 1, (b - 1) * s, -1) if not uniform(pixels[i, cols], 1)),
-            (b - 1) * s,
-        )
-        bottom = last + 1
-    if lf:
-        left = next(
-            (i for i in range((lf - 1) * s + 1, lf * s) if not uniform(pixels[rows, i], 2)), lf * s
-        )
-    if rt < n_c:
-        last = next(
-            (i for i in range(rt * s - 1, (rt - 1) * s, -1) if not uniform(pixels[rows, i], 3)),
-            (rt - 1) * s,
-        )
-        right = last + 1
+    top = edge(t, False, 0, lambda i: pixels[i, cols]) if t else 0
+    bottom = edge(b, True, 1, lambda i: pixels[i, cols]) if b < n_r else h
+    left = edge(lf, False, 2, lambda i: pixels[rows, i]) if lf else 0
+    right = edge(rt, True, 3, lambda i: pixels[rows, i]) if rt < n_c else w
     return top, bottom, left, right
 
 
