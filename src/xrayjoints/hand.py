@@ -242,7 +242,7 @@ def film_inside(pixels: npt.NDArray[np.floating]) -> tuple[int, int, int, int] |
         t, b, lf, rt = box
         a = sub[t:b, lf:rt]
         if min(a.shape) < 8:
-            return None
+            break  # (what is left is no film; the caller judges the box)
         cuts, levels, tols = _margin_lines(a)
         # the step, on the span between the other sides' margins
         keep = [0, 0, 0, 0]

@@ -147,7 +147,10 @@ class Measurement:
         Whether the image was read as a negative and inverted.
     meta : dict
         Details of the reading; ``soft_threshold``: the digits' mask took its
-        threshold from their soft tissue (the image-wide one was too high).
+        threshold from their soft tissue (the image-wide one was too high);
+        ``film_box``: (top, bottom, left, right), the film cut out of the
+        image's uniform margins and read (:func:`xrayjoints.hand.film_inside`),
+        when there were any.
     """
 
     landmarks: list[Landmark] = field(default_factory=list)
@@ -263,7 +266,10 @@ def _find_fingers(
 def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Measurement:
     """Measure the finger joints on one radiograph.
 
-    The image is read once with the digits' mask on a linear grey scale. A
+    A film smaller than the image (padded, or scanned on a larger bed) is first
+    cut out of its uniform margins (:func:`xrayjoints.hand.film_inside`) and read
+    as if it filled the image; the landmarks are moved back. The image is read
+    once with the digits' mask on a linear grey scale. A
     reading with doubts (missing fingers or joints, implausible proportions,
     uncertain identity) or one whose mask needed the soft tissue's own
     threshold is read again on a log grey scale, and the second reading is
@@ -273,7 +279,9 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
     read as a positive is, second readings and all (kept with an ``inverted``
     warning when that is the better reading); an image skewed to the bright
     end, as radiographs are, never is. A finger whose axis starts inside the
-    hand gets a ``tip-in-tissue`` warning (:func:`_tips_in_tissue`).
+    hand gets a ``tip-in-tissue`` warning (:func:`_tips_in_tissue`), and each digit
+    measured where three of the five were lost a ``partial-reading`` one
+    (:func:`_partial_reading`).
 
     Parameters
     ----------
