@@ -32,6 +32,7 @@ __all__ = [
     "film_corners",
     "film_inside",
     "film_region",
+    "film_tilt",
     "line_strips",
     "straight_edges",
     "to_work",
@@ -283,6 +284,87 @@ def film_inside(pixels: npt.NDArray[np.floating]) -> tuple[int, int, int, int] |
     left = edge(lf, False, 2, lambda i: pixels[rows, i]) if lf else 0
     right = edge(rt, True, 3, lambda i: pixels[rows, i]) if rt < n_c else w
     return top, bottom, left, right
+
+
+#: A film turned by less than this (degrees) is left as it is (a scan a little askew, the
+#: digits' mask is not thrown by it).
+TILT_MIN = 3.0
+#: A turned film is a rectangle: its region's convex hull fills at least this share of its least
+#: enclosing rectangle (the film's own dark ground may join the surround in places).
+TILT_FILL = 0.9
+
+
+def film_tilt(
+    pixels: npt.NDArray[np.floating],
+) -> tuple[tuple[float, float], tuple[float, float], float] | None:
+    """A film turned inside the image on a flat surround: its rectangle, to be turned upright.
+
+    A film scanned askew on a flat bed, or an image turned by software onto a
+    constant fill, shows its own edges inside the image, at an angle: a band
+    along them, or the film's bright corner, is then narrower than the
+    top-hat's disk and passes for a digit. The surround is what is connected to
+    the image's border at the border's level, to within its noise (as for
+    :func:`film_inside`'s margins); the film is the largest part left, when its
+    convex hull fills :data:`TILT_FILL` of its least enclosing rectangle
+    (``cv2.minAreaRect``) and that rectangle is turned by :data:`TILT_MIN`
+    degrees or more. Read on a grid of about :data:`MARGIN_SAMPLES` samples on
+    the long side.
+
+    Parameters
+    ----------
+    pixels : ndarray, shape (M, N)
+
+    Returns
+    -------
+    ((cx, cy), (width, height), angle) or None
+        The film's centre and size in pixels (x = column), and the angle in
+        degrees (-45 to 45) by which ``cv2.getRotationMatrix2D`` turns it upright;
+        None when no turned film is seen.
+
+    Examples
+    --------
+    >>> import cv2
+    >>> film = np.random.default_rng(0).uniform(0.3, 0.9, (300, 200)).astype(np.float32)
+    >>> turn = cv2.getRotationMatrix2D((100, 150), 12, 1.0)
+    >>> turn[:, 2] += (100, 100)
+    >>> img = cv2.warpAffine(film, turn, (400, 500), borderValue=0.0)
+    >>> (cx, cy), (w, h), angle = film_tilt(img)
+    >>> round(angle), round(w / 10), round(h / 10)
+    (-12, 20, 30)
+    """
+    h, w = pixels.shape
+    s = max(1, max(h, w) // MARGIN_SAMPLES)
+    sub = np.ascontiguousarray(pixels[::s, ::s], np.float32)
+    edge = _border(sub)
+    level = float(np.median(edge))
+    dev = np.abs(edge - level)
+    tol = max(MARGIN_SIGMAS * 1.4826 * float(np.median(dev)), MARGIN_FLOOR)
+    if tol > MARGIN_FLAT or np.mean(dev <= tol) < 0.6:
+        return None  # (no flat surround along most of the border)
+    flat = (np.abs(sub - level) <= tol).astype(np.uint8)
+    _n, lab = cv2.connectedComponents(flat, connectivity=4)
+    touching = np.unique(_border(lab))
+    surround = np.isin(lab, touching[touching > 0])
+    if surround.mean() < 0.02:
+        return None
+    n_lab, lab, stats, _ = cv2.connectedComponentsWithStats(
+        (~surround).astype(np.uint8), connectivity=4
+    )
+    if n_lab < 2:
+        return None
+    big = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    pts = cv2.findNonZero((lab == big).astype(np.uint8))
+    (cx, cy), (rw, rh), angle = cv2.minAreaRect(pts)
+    if cv2.contourArea(cv2.convexHull(pts)) < TILT_FILL * rw * rh:
+        return None  # (not a rectangle: a hand's outline, a film cut by the image's edge)
+    # (OpenCV's angle convention varies with the version: bring it to -45..45)
+    while angle > 45:
+        angle, rw, rh = angle - 90, rh, rw
+    while angle <= -45:
+        angle, rw, rh = angle + 90, rh, rw
+    if abs(angle) < TILT_MIN:
+        return None
+    return (cx * s, cy * s), (rw * s, rh * s), float(angle)
 
 
 def film_corners(film: npt.NDArray[np.bool_]) -> npt.NDArray[np.float64] | None:

@@ -29,7 +29,7 @@ from .axes import (
     track_axes,
 )
 from .errors import NoHandFoundError
-from .hand import HandMask, _percentile, digit_mask, film_inside
+from .hand import HandMask, _percentile, digit_mask, film_inside, film_tilt
 from .io import Radiograph
 from .joints import (
     JOINT_STATIONS,
@@ -302,22 +302,44 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
     pixels = np.asarray(radiograph.pixels, dtype=np.float32)
     if pixels.ndim != 2 or min(pixels.shape) < 32:
         raise NoHandFoundError(f"the image is too small to hold a hand ({pixels.shape})")
-    # a film smaller than the image (padded, or scanned on a larger bed) is read as if it
-    # filled it: the digits' mask is found by sizes and statistics relative to the image
+    # a film turned inside the image (scanned askew, turned onto a constant fill) is turned
+    # upright first, and a film smaller than the image (padded, or scanned on a larger bed)
+    # cut out of its margins: the film is then read as if it filled the image (the digits'
+    # mask is found by sizes and statistics relative to the image, and its border band
+    # clears the film's edges)
+    to_image = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])  # (read image -> the given one)
+    meta: dict[str, Any] = {}
+    tilt = film_tilt(pixels)
+    if tilt is not None:
+        (cx, cy), (fw, fh), angle = tilt
+        size = (max(32, int(fw) - 2 * TILT_INSET), max(32, int(fh) - 2 * TILT_INSET))
+        turn = cv2.getRotationMatrix2D((cx, cy), angle, 1.0)
+        turn[:, 2] += (size[0] / 2 - cx, size[1] / 2 - cy)
+        pixels = cv2.warpAffine(
+            pixels, turn, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+        )
+        to_image = cv2.invertAffineTransform(turn)
+        meta["film_tilt"] = angle
     box = film_inside(pixels)
     if box is not None and min(box[1] - box[0], box[3] - box[2]) < 32:
         box = None  # (a speck on a blank image: read whole, and found to hold no hand)
     if box is not None:
         top, bottom, left, right = box
         pixels = np.ascontiguousarray(pixels[top:bottom, left:right])
+        to_image[:, 2] += to_image[:, :2] @ [left, top]
+        meta["film_box"] = list(box)
     skew = _skewness(pixels)  # (once: every reading below asks for it)
     result = _measure_readings(radiograph, pixels, params, skew)
     result.issues += _tips_in_tissue(result, pixels)
     result.issues += _partial_reading(result)
-    if box is not None:
-        result = _shifted(result, top, left)
-        result.meta["film_box"] = list(box)
+    if meta:
+        result = _mapped(result, to_image)
+        result.meta.update(meta)
     return result
+
+
+#: A turned film is read this many pixels inside its edges (its last pixels blend with the fill).
+TILT_INSET = 2
 
 
 #: A reading that measured a digit where at least this many of the hand's digits were missing
@@ -353,13 +375,17 @@ def _partial_reading(m: Measurement) -> list[Issue]:
     ]
 
 
-def _shifted(m: Measurement, dy: int, dx: int) -> Measurement:
-    """`m` with its landmarks and axes moved by `dy` rows and `dx` columns."""
-    m.landmarks = [
-        Landmark(lm.finger, lm.name, lm.x + dx, lm.y + dy, lm.confidence) for lm in m.landmarks
-    ]
+def _mapped(m: Measurement, affine: np.ndarray) -> Measurement:
+    """`m` with its landmarks and axes mapped by `affine` (2 x 3, on (x, y))."""
+    a, t = affine[:, :2], affine[:, 2]
+    moved = []
+    for lm in m.landmarks:
+        x, y = a @ [lm.x, lm.y] + t
+        moved.append(Landmark(lm.finger, lm.name, float(x), float(y), lm.confidence))
+    m.landmarks = moved
     for axis in m.axes.values():
-        axis.points = axis.points + np.array([dy, dx], dtype=float)
+        xy = axis.points[:, ::-1] @ a.T + t
+        axis.points = np.ascontiguousarray(xy[:, ::-1])
     return m
 
 
