@@ -20,7 +20,11 @@ Transforms:
 - ``shift``: half a pixel right and down (bilinear); ``blur``: Gaussian, sigma 1 px.
 - ``rotA`` (e.g. ``rot10``, ``rot-30``): turned by A degrees on a canvas filled with the
   film's own border level; ``rotAfilm``: the same on a dark surround, so that the film's
-  edges and corners lie inside the image, as on a film scanned askew.
+  edges and corners lie inside the image, as on a film scanned askew. (Both fills are flat:
+  ``measure`` turns such a film upright before reading it, ``hand.film_tilt``.)
+  ``rotAcrop``: turned, then cut to the largest upright rectangle inside the turned film: the
+  hand turned on a film that fills the image, with no film edge to turn upright by (fingers
+  with a point cut off are not scored).
 - ``padF`` (e.g. ``pad1.6``): the film placed on a background F times its size, at the film's
   own border level (a small hand on a large detector: where the film's ground is at that level,
   no edge shows); ``padFdark`` / ``padFbright``: the same at the film's 1st / 99th percentile
@@ -38,6 +42,7 @@ Transforms:
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import warnings
 from concurrent.futures import ProcessPoolExecutor
@@ -53,13 +58,27 @@ from xrayjoints.io import Radiograph, load_radiograph
 from xrayjoints.measure import MeasureParams, measure
 
 MODES = (
-    "none,shift,blur,rot5,rot-10,rot30,rot45,rot60,rot90,rot10film,pad1.6,pad1.6dark,pad1.6bright,"
-    "half,lowcontrast,gamma,negative"
+    "none,shift,blur,rot5,rot-10,rot30,rot45,rot60,rot90,rot10film,rot10crop,rot-10crop,pad1.6,"
+    "pad1.6dark,pad1.6bright,half,lowcontrast,gamma,negative"
 ).split(",")
 
 
 def _border_level(px: np.ndarray) -> float:
     return float(np.median(np.r_[px[0], px[-1], px[:, 0], px[:, -1]]))
+
+
+def _inscribed(w: float, h: float, angle: float) -> tuple[float, float]:
+    """The largest upright rectangle inside a w x h one turned by `angle` (radians), centred.
+
+    Returns its width and height.
+    """
+    sin_a, cos_a = abs(math.sin(angle)), abs(math.cos(angle))
+    long_side, short_side = max(w, h), min(w, h)
+    if short_side <= 2 * sin_a * cos_a * long_side or abs(sin_a - cos_a) < 1e-10:
+        half = 0.5 * short_side
+        return (half / sin_a, half / cos_a) if w >= h else (half / cos_a, half / sin_a)
+    cos_2a = cos_a * cos_a - sin_a * sin_a
+    return (w * cos_a - h * sin_a) / cos_2a, (h * cos_a - w * sin_a) / cos_2a
 
 
 def transform(
@@ -77,8 +96,8 @@ def transform(
     elif mode == "blur":
         px = cv2.GaussianBlur(px, (0, 0), 1.0)
     elif mode.startswith("rot"):
-        film = mode.endswith("film")
-        ang = float(mode[3:].removesuffix("film"))
+        film, crop = mode.endswith("film"), mode.endswith("crop")
+        ang = float(mode[3:].removesuffix("film").removesuffix("crop"))
         m = cv2.getRotationMatrix2D((w / 2, h / 2), ang, 1.0)
         c, s = abs(m[0, 0]), abs(m[0, 1])
         nw, nh = int(h * s + w * c), int(h * c + w * s)
@@ -87,6 +106,16 @@ def transform(
         fill = float(np.percentile(px, 1)) if film else _border_level(px)
         px = cv2.warpAffine(px, m, (nw, nh), flags=cv2.INTER_LINEAR, borderValue=fill)
         x, y = m[0, 0] * x + m[0, 1] * y + m[0, 2], m[1, 0] * x + m[1, 1] * y + m[1, 2]
+        if crop:
+            # the largest upright rectangle inside the turned film, centred: the hand turned on
+            # a film that fills the image, no film edge inside it
+            cw, ch = _inscribed(w, h, math.radians(ang))
+            x0, y0 = math.ceil((nw - cw) / 2), math.ceil((nh - ch) / 2)
+            x1, y1 = int((nw + cw) / 2), int((nh + ch) / 2)
+            px = px[y0:y1, x0:x1]
+            x, y = x - x0, y - y0
+            out = (x < 0) | (y < 0) | (x > x1 - x0 - 1) | (y > y1 - y0 - 1)
+            x, y = np.where(out, np.nan, x), np.where(out, np.nan, y)
     elif mode.startswith("pad"):
         spec = mode[3:]
         level = _border_level(px)
@@ -139,6 +168,9 @@ def _one(job: tuple[str, str, str, str]) -> list[dict]:
         np.asarray(rg.pixels), manual.x.to_numpy(float), manual.y.to_numpy(float), mode
     )
     manual = manual.assign(x=x, y=y)
+    # (a finger with a point cut off the image, by a crop, is not scored)
+    cut = manual[manual.x.isna() | manual.y.isna()].finger.unique()
+    manual = manual[~manual.finger.isin(cut)]
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")

@@ -45,6 +45,24 @@ def test_a_pad_lies_round_the_film_at_its_level(suffix):
     assert abs(float(np.median(pad)) - level) < 0.002
 
 
+def test_a_cropped_turn_leaves_no_fill_in_the_image():
+    """``rotAcrop`` cuts the turned film to the largest upright rectangle inside it: no fill
+    (nor film edge) is left, and points cut off are NaN."""
+    import math
+
+    from bench_robustness import _inscribed
+
+    assert np.allclose(_inscribed(100, 60, 0.0), (100, 60))
+    assert np.allclose(_inscribed(100, 100, math.radians(45)), (50 * math.sqrt(2),) * 2)
+    img = np.full((200, 150), 0.6, np.float32)
+    img[[0, -1]] = img[:, [0, -1]] = 0.1  # (the fill is the border's level)
+    x, y = np.array([75.0, 1.0]), np.array([100.0, 1.0])
+    out, tx, ty = transform(img, x, y, "rot20crop")
+    assert (out < 0.5).mean() < 0.005
+    assert np.isfinite([tx[0], ty[0]]).all() and np.isnan([tx[1], ty[1]]).all()
+    assert abs(tx[0] - (out.shape[1] - 1) / 2) < 1.5 and abs(ty[0] - (out.shape[0] - 1) / 2) < 1.5
+
+
 def test_unknown_transform_is_refused():
     with pytest.raises(ValueError, match="unknown transform"):
         transform(np.zeros((8, 8), np.float32), np.zeros(1), np.zeros(1), "mirror")
