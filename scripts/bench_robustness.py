@@ -22,9 +22,11 @@ Transforms:
   film's own border level; ``rotAfilm``: the same on a dark surround, so that the film's
   edges and corners lie inside the image, as on a film scanned askew. (Both fills are flat:
   ``measure`` turns such a film upright before reading it, ``hand.film_tilt``.)
-  ``rotAcrop``: turned, then cut to the largest upright rectangle inside the turned film: the
-  hand turned on a film that fills the image, with no film edge to turn upright by (fingers
-  with a point cut off are not scored).
+  ``rotArep``: turned with the film's edge pixels replicated outwards (streaks, no flat
+  surround): the film's edges lie inside the image, but there is nothing to turn it upright
+  by, as for a hand turned on a film. ``rotAcrop``: turned, then cut to the largest upright
+  rectangle inside the turned film (fingers with a point cut off are not scored): a hand
+  turned on a film that fills the image, but most hands then run off its edges.
 - ``padF`` (e.g. ``pad1.6``): the film placed on a background F times its size, at the film's
   own border level (a small hand on a large detector: where the film's ground is at that level,
   no edge shows); ``padFdark`` / ``padFbright``: the same at the film's 1st / 99th percentile
@@ -58,7 +60,7 @@ from xrayjoints.io import Radiograph, load_radiograph
 from xrayjoints.measure import MeasureParams, measure
 
 MODES = (
-    "none,shift,blur,rot5,rot-10,rot30,rot45,rot60,rot90,rot10film,rot10crop,rot-10crop,pad1.6,"
+    "none,shift,blur,rot5,rot-10,rot30,rot45,rot60,rot90,rot10film,rot-10rep,rot30rep,pad1.6,"
     "pad1.6dark,pad1.6bright,half,lowcontrast,gamma,negative"
 ).split(",")
 
@@ -96,15 +98,18 @@ def transform(
     elif mode == "blur":
         px = cv2.GaussianBlur(px, (0, 0), 1.0)
     elif mode.startswith("rot"):
-        film, crop = mode.endswith("film"), mode.endswith("crop")
-        ang = float(mode[3:].removesuffix("film").removesuffix("crop"))
+        film, crop, rep = mode.endswith("film"), mode.endswith("crop"), mode.endswith("rep")
+        ang = float(mode[3:].removesuffix("film").removesuffix("crop").removesuffix("rep"))
         m = cv2.getRotationMatrix2D((w / 2, h / 2), ang, 1.0)
         c, s = abs(m[0, 0]), abs(m[0, 1])
         nw, nh = int(h * s + w * c), int(h * c + w * s)
         m[0, 2] += nw / 2 - w / 2
         m[1, 2] += nh / 2 - h / 2
         fill = float(np.percentile(px, 1)) if film else _border_level(px)
-        px = cv2.warpAffine(px, m, (nw, nh), flags=cv2.INTER_LINEAR, borderValue=fill)
+        border = cv2.BORDER_REPLICATE if rep else cv2.BORDER_CONSTANT
+        px = cv2.warpAffine(
+            px, m, (nw, nh), flags=cv2.INTER_LINEAR, borderMode=border, borderValue=fill
+        )
         x, y = m[0, 0] * x + m[0, 1] * y + m[0, 2], m[1, 0] * x + m[1, 1] * y + m[1, 2]
         if crop:
             # the largest upright rectangle inside the turned film, centred: the hand turned on

@@ -420,6 +420,60 @@ class TestFilmInside:
             np.testing.assert_allclose(axis.points, measured.axes[finger].points + [400, 100])
 
 
+class TestFilmTilt:
+    """A film turned inside the image on a flat surround is turned upright before it is read."""
+
+    @staticmethod
+    def _turned(film: np.ndarray, angle: float, fill: float) -> tuple[np.ndarray, np.ndarray]:
+        h, w = film.shape
+        turn = cv2.getRotationMatrix2D((w / 2, h / 2), angle, 1.0)
+        c, s = abs(turn[0, 0]), abs(turn[0, 1])
+        size = (int(h * s + w * c) + 40, int(h * c + w * s) + 40)
+        turn[:, 2] += (size[0] / 2 - w / 2, size[1] / 2 - h / 2)
+        return cv2.warpAffine(film, turn, size, borderValue=fill), turn
+
+    @given(
+        st.integers(0, 1000),
+        st.one_of(st.floats(-40, -3.5), st.floats(3.5, 40)),
+        st.sampled_from([0.0, 1.0, 0.5]),
+    )
+    @settings(max_examples=30, deadline=None)
+    def test_the_turn_and_size_of_a_turned_film(self, seed, angle, fill):
+        """Any turn from 3.5 to 40 degrees either way, on black, white or mid-grey: the angle
+        that turns it back to within 0.3 degrees, its size to within 2 %."""
+        from xrayjoints.hand import film_tilt
+
+        film = np.random.default_rng(seed).uniform(0.2, 0.95, (300, 220)).astype(np.float32)
+        img, _ = self._turned(film, angle, fill)
+        found = film_tilt(img)
+        assert found is not None
+        _centre, (w, h), back = found
+        assert abs(back + angle) < 0.3
+        assert abs(w / 220 - 1) < 0.02 and abs(h / 300 - 1) < 0.02
+
+    def test_upright_or_no_film_is_left_alone(self, phantom):
+        from xrayjoints.hand import film_tilt
+
+        film = np.random.default_rng(0).uniform(0.2, 0.95, (300, 220)).astype(np.float32)
+        assert film_tilt(self._turned(film, 2.0, 0.0)[0]) is None  # (under TILT_MIN)
+        assert film_tilt(phantom.pixels) is None  # (a hand on a dark ground is no rectangle)
+
+    def test_a_turned_phantom_is_measured_as_upright(self, phantom, measured):
+        """A phantom film turned 20 degrees on black: the landmarks of the upright reading,
+        turned with it, to within a pixel and a half."""
+        px = np.asarray(phantom.pixels, np.float32)
+        img, turn = self._turned(np.clip(px + 0.1, 0, 1), 20.0, 0.0)
+        m = measure(Radiograph(img, phantom.spacing_mm, None, {}))
+        assert abs(m.meta["film_tilt"] + 20) < 0.3
+        got = m.landmarks_table("a").set_index(["finger", "landmark"])
+        want = measured.landmarks_table("a").set_index(["finger", "landmark"])
+        xy = want[["x", "y"]].to_numpy() @ turn[:, :2].T + turn[:, 2]
+        both = got.index.intersection(want.index)
+        assert len(both) >= 0.95 * len(want)
+        err = np.hypot(*(got.loc[both, ["x", "y"]].to_numpy() - xy[want.index.get_indexer(both)]).T)
+        assert np.median(err) < 1.5
+
+
 class TestAxes:
     @pytest.mark.parametrize("side", ["left", "right"])
     def test_five_fingers_named_and_side(self, side):
@@ -2696,6 +2750,21 @@ def test_real_film_turned_30_degrees_read_in_part_is_flagged(real_data):
     length = np.hypot(*(man.loc["TUFT", ["x", "y"]] - man.loc["MCP", ["x", "y"]]))
     assert np.hypot(*(got.loc["MCP", ["x", "y"]] - man.loc["MCP", ["x", "y"]])) > 0.15 * length
     assert [i.code for i in m.issues if i.finger == "middle"] == ["partial-reading"]
+
+
+def test_real_film_scanned_askew_is_read_upright(real_data, monkeypatch):
+    """DHA 3167 turned 10 degrees on a dark surround (a film scanned askew): its scanner band,
+    along the film's edge, joined the thumb's tip, the thumb was lost and the index taken for
+    it (148 % off). Turned upright first, the film reads as stored."""
+    import xrayjoints.measure as M
+
+    px, manual = _turned(real_data, "dha", "3167.png", 10)
+    px = np.where(px == np.median(px[0]), np.percentile(px, 1), px).astype(np.float32)
+    m = measure(Radiograph(px, None, None, {}))
+    assert abs(m.meta["film_tilt"] + 10) < 0.5
+    assert _share_within_3pct(m, manual, "3167.png") >= 0.9
+    monkeypatch.setattr(M, "film_tilt", lambda pixels: None)
+    assert _share_within_3pct(measure(Radiograph(px, None, None, {})), manual, "3167.png") < 0.9
 
 
 def _share_within_3pct(m, manual, key):
