@@ -2733,10 +2733,14 @@ def _turned(real_data, name, key, angle):
     return px, manual.assign(x=xy[:, 0], y=xy[:, 1])
 
 
-def test_real_film_turned_30_degrees_read_in_part_is_flagged(real_data):
-    """DHA 5245 turned 30 degrees: the film's bright top, brought inside the image, hides the
-    fingertips; three digits are lost and the middle is taken along the film's edge, 155 % off,
-    with no warning of its own. It is flagged as part of a partial reading."""
+def test_real_film_turned_30_degrees_read_in_part_is_flagged(real_data, monkeypatch):
+    """DHA 5245 turned 30 degrees, not turned upright (as on a surround that is not flat): the
+    film's bright top, brought inside the image, hides the fingertips; three digits are lost and
+    the middle is taken along the film's edge, 155 % off, with no warning of its own. It is
+    flagged as part of a partial reading."""
+    import xrayjoints.measure as M
+
+    monkeypatch.setattr(M, "film_tilt", lambda pixels: None)
     px, manual = _turned(real_data, "dha", "5245.png", 30)
     m = measure(Radiograph(px, None, None, {}))
     lost = {i.finger for i in m.issues if i.code in ("finger-missing", "joints-not-found")}

@@ -320,7 +320,8 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
         )
         to_image = cv2.invertAffineTransform(turn)
         meta["film_tilt"] = angle
-    box = film_inside(pixels)
+    # (a film turned upright is already cut to its rectangle)
+    box = film_inside(pixels) if tilt is None else None
     if box is not None and min(box[1] - box[0], box[3] - box[2]) < 32:
         box = None  # (a speck on a blank image: read whole, and found to hold no hand)
     if box is not None:
