@@ -2783,9 +2783,12 @@ def _share_within_3pct(m, manual, key):
 def test_real_film_turned_30_degrees_keeps_its_fingers(real_data, monkeypatch, rule):
     """DHA 3231 turned by 30 degrees: the film's edge is a thin bright line across the image,
     the thumb's tip beside it. The line was taken for a digit, the thumb was lost and every
-    finger was named after its neighbour (4 of 19 points within 3 %)."""
+    finger was named after its neighbour (4 of 19 points within 3 %). (Read turned, as on a
+    surround that is not flat: 3231's black film edge is no flat surround anyway.)"""
     import xrayjoints.hand as H
+    import xrayjoints.measure as M
 
+    monkeypatch.setattr(M, "film_tilt", lambda pixels: None)
     px, manual = _turned(real_data, "dha", "3231.png", 30)
     if not rule:
         monkeypatch.setattr(H, "LINE_LENGTH", np.inf)
@@ -2798,9 +2801,11 @@ def test_real_film_turned_60_degrees_two_against_two(real_data, monkeypatch, rul
     """RSNA 1555 turned by 60 degrees: the middle's and little's DIPs were missed, and the
     index's and ring's joints chosen again to their wrong length (3 of 19 within 3 %). With the
     rule 11 of 19 are (12 before the joints were centred on the shafts' ends: the little's PIP,
-    2.5 % off, went to 4.9 %)."""
+    2.5 % off, went to 4.9 %). Read turned, as on a surround that is not flat (on this flat
+    fill the film is turned upright first, and reads right either way)."""
     import xrayjoints.measure as M
 
+    monkeypatch.setattr(M, "film_tilt", lambda pixels: None)
     px, manual = _turned(real_data, "rsna", "1555.png", 60)
     if not rule:
         monkeypatch.setattr(M, "_THUMB_BONES", np.inf)  # (no thumb to decide)
@@ -2903,10 +2908,14 @@ def test_real_thumb_tuft_beyond_a_soft_skin_edge(real_data, monkeypatch, rule):
     assert (off < 0.04) == rule  # (2.0 %; 6.6 % without)
 
 
-def test_real_film_turned_45_degrees_loses_its_edge(real_data):
+def test_real_film_turned_45_degrees_loses_its_edge(real_data, monkeypatch):
     """RSNA 1643 turned by 45 degrees: its film's edge, a diagonal line 0.45 of the image long,
     was kept (its outline has fewer points than pixels of length) and taken for the thumb; the
-    thumb was lost and no point was within 3 %."""
+    thumb was lost and no point was within 3 %. Read turned, as on a surround that is not
+    flat (on this flat fill the film is turned upright first)."""
+    import xrayjoints.measure as M
+
+    monkeypatch.setattr(M, "film_tilt", lambda pixels: None)
     px, manual = _turned(real_data, "rsna", "1643.png", 45)
     m = measure(Radiograph(px, None, None, {}))
     thumb = m.landmarks_table("1643.png").query("finger == 'thumb' and landmark == 'IP'")

@@ -104,6 +104,28 @@ def _border(a: np.ndarray) -> np.ndarray:
     return np.concatenate([a[0], a[-1], a[:, 0], a[:, -1]])
 
 
+def _inside_surround(
+    ground: npt.NDArray[np.bool_], least: float
+) -> tuple[npt.NDArray[np.bool_], int] | None:
+    """What a surround leaves: the largest part of the image not in it, and its area.
+
+    The surround is the part of `ground` (pixels at the surround's level) connected to the
+    image's border; None when it covers less than `least` of the image, or leaves nothing.
+    """
+    _n, lab = cv2.connectedComponents(ground.astype(np.uint8), connectivity=4)
+    touching = np.unique(_border(lab))
+    surround = np.isin(lab, touching[touching > 0])
+    if surround.mean() < least:
+        return None
+    n_lab, lab, stats, _ = cv2.connectedComponentsWithStats(
+        (~surround).astype(np.uint8), connectivity=4
+    )
+    if n_lab < 2:
+        return None
+    big = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    return lab == big, int(stats[big, cv2.CC_STAT_AREA])
+
+
 def film_region(work: npt.NDArray[np.floating]) -> npt.NDArray[np.bool_] | None:
     """The film, when it lies inside the image on a darker surround (a scanned film).
 
@@ -122,22 +144,14 @@ def film_region(work: npt.NDArray[np.floating]) -> npt.NDArray[np.bool_] | None:
     top = _percentile(v, 99)
     if top - ground < 1e-3:
         return None
-    dark = (v < ground + 0.12 * (top - ground)).astype(np.uint8)
-    _n, lab = cv2.connectedComponents(dark, connectivity=4)
-    touching = np.unique(_border(lab))
-    surround = np.isin(lab, touching[touching > 0])
-    if surround.mean() < 0.03:
+    found = _inside_surround(v < ground + 0.12 * (top - ground), 0.03)
+    if found is None:
         return None
-    n_lab, lab, stats, _ = cv2.connectedComponentsWithStats(
-        (~surround).astype(np.uint8), connectivity=4
-    )
-    if n_lab < 2:
-        return None
-    big = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    hull = cv2.convexHull(cv2.findNonZero((lab == big).astype(np.uint8)))
+    part, area = found
+    hull = cv2.convexHull(cv2.findNonZero(part.astype(np.uint8)))
     film = np.zeros(work.shape, np.uint8)
     cv2.fillPoly(film, [hull], 1)
-    if float(stats[big, cv2.CC_STAT_AREA]) / max(float(film.sum()), 1.0) < FILM_SOLIDITY:
+    if float(area) / max(float(film.sum()), 1.0) < FILM_SOLIDITY:
         return None  # a hand's outline on the ground, not a film's edge
     return film.astype(bool)
 
@@ -341,19 +355,10 @@ def film_tilt(
     tol = max(MARGIN_SIGMAS * 1.4826 * float(np.median(dev)), MARGIN_FLOOR)
     if tol > MARGIN_FLAT or np.mean(dev <= tol) < 0.6:
         return None  # (no flat surround along most of the border)
-    flat = (np.abs(sub - level) <= tol).astype(np.uint8)
-    _n, lab = cv2.connectedComponents(flat, connectivity=4)
-    touching = np.unique(_border(lab))
-    surround = np.isin(lab, touching[touching > 0])
-    if surround.mean() < 0.02:
+    found = _inside_surround(np.abs(sub - level) <= tol, 0.02)
+    if found is None:
         return None
-    n_lab, lab, stats, _ = cv2.connectedComponentsWithStats(
-        (~surround).astype(np.uint8), connectivity=4
-    )
-    if n_lab < 2:
-        return None
-    big = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    pts = cv2.findNonZero((lab == big).astype(np.uint8))
+    pts = cv2.findNonZero(found[0].astype(np.uint8))
     (cx, cy), (rw, rh), angle = cv2.minAreaRect(pts)
     if cv2.contourArea(cv2.convexHull(pts)) < TILT_FILL * rw * rh:
         return None  # (not a rectangle: a hand's outline, a film cut by the image's edge)
