@@ -177,6 +177,15 @@ MARGIN_STEP = 2.0
 MARGIN_REACH = 0.35
 
 
+def _noise_tolerance(dev: npt.NDArray[np.floating]) -> float:
+    """A flat surround's tolerance: :data:`MARGIN_SIGMAS` noise sigmas, at least the floor.
+
+    The sigma is that of the deviations from the surround's level (their median, as a MAD);
+    the floor is :data:`MARGIN_FLOOR`.
+    """
+    return max(MARGIN_SIGMAS * 1.4826 * float(np.median(dev)), MARGIN_FLOOR)
+
+
 def _uniform(line: npt.NDArray[np.floating], level: float, tol: float) -> bool:
     """Whether a line lies at a margin's `level`, to within `tol` (:data:`MARGIN_OUTLIERS`)."""
     out = np.count_nonzero(np.abs(np.asarray(line, np.float32) - level) > tol)
@@ -198,11 +207,7 @@ def _margin_lines(
     for side, lines in enumerate((a, a[::-1], a.T, a.T[::-1])):
         level = float(np.median(lines[:2]))
         dev = np.abs(lines[:2] - level)
-        tol = max(
-            MARGIN_NOISE * float(np.percentile(dev, 98)),
-            MARGIN_SIGMAS * 1.4826 * float(np.median(dev)),
-            MARGIN_FLOOR,
-        )
+        tol = max(MARGIN_NOISE * float(np.percentile(dev, 98)), _noise_tolerance(dev))
         if tol > MARGIN_FLAT:
             continue
         k, reach = 0, int(MARGIN_REACH * lines.shape[0])
@@ -352,7 +357,7 @@ def film_tilt(
     edge = _border(sub)
     level = float(np.median(edge))
     dev = np.abs(edge - level)
-    tol = max(MARGIN_SIGMAS * 1.4826 * float(np.median(dev)), MARGIN_FLOOR)
+    tol = _noise_tolerance(dev)
     if tol > MARGIN_FLAT or np.mean(dev <= tol) < 0.6:
         return None  # (no flat surround along most of the border)
     found = _inside_surround(np.abs(sub - level) <= tol, 0.02)

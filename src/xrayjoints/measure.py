@@ -150,7 +150,8 @@ class Measurement:
         threshold from their soft tissue (the image-wide one was too high);
         ``film_box``: (top, bottom, left, right), the film cut out of the
         image's uniform margins and read (:func:`xrayjoints.hand.film_inside`),
-        when there were any.
+        when there were any; ``film_tilt``: the angle (degrees) a film turned
+        inside the image was turned upright by (:func:`xrayjoints.hand.film_tilt`).
     """
 
     landmarks: list[Landmark] = field(default_factory=list)
@@ -266,9 +267,11 @@ def _find_fingers(
 def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Measurement:
     """Measure the finger joints on one radiograph.
 
-    A film smaller than the image (padded, or scanned on a larger bed) is first
-    cut out of its uniform margins (:func:`xrayjoints.hand.film_inside`) and read
-    as if it filled the image; the landmarks are moved back. The image is read
+    A film turned inside the image on a flat surround is first turned upright
+    (:func:`xrayjoints.hand.film_tilt`), and a film smaller than the image (padded,
+    or scanned on a larger bed) cut out of its uniform margins
+    (:func:`xrayjoints.hand.film_inside`); the film is read as if it filled the
+    image, and the landmarks mapped back. The image is read
     once with the digits' mask on a linear grey scale. A
     reading with doubts (missing fingers or joints, implausible proportions,
     uncertain identity) or one whose mask needed the soft tissue's own
@@ -302,33 +305,7 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
     pixels = np.asarray(radiograph.pixels, dtype=np.float32)
     if pixels.ndim != 2 or min(pixels.shape) < 32:
         raise NoHandFoundError(f"the image is too small to hold a hand ({pixels.shape})")
-    # a film turned inside the image (scanned askew, turned onto a constant fill) is turned
-    # upright first, and a film smaller than the image (padded, or scanned on a larger bed)
-    # cut out of its margins: the film is then read as if it filled the image (the digits'
-    # mask is found by sizes and statistics relative to the image, and its border band
-    # clears the film's edges)
-    to_image = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])  # (read image -> the given one)
-    meta: dict[str, Any] = {}
-    tilt = film_tilt(pixels)
-    if tilt is not None:
-        (cx, cy), (fw, fh), angle = tilt
-        size = (max(32, int(fw) - 2 * TILT_INSET), max(32, int(fh) - 2 * TILT_INSET))
-        turn = cv2.getRotationMatrix2D((cx, cy), angle, 1.0)
-        turn[:, 2] += (size[0] / 2 - cx, size[1] / 2 - cy)
-        pixels = cv2.warpAffine(
-            pixels, turn, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
-        )
-        to_image = cv2.invertAffineTransform(turn)
-        meta["film_tilt"] = angle
-    # (a film turned upright is already cut to its rectangle)
-    box = film_inside(pixels) if tilt is None else None
-    if box is not None and min(box[1] - box[0], box[3] - box[2]) < 32:
-        box = None  # (a speck on a blank image: read whole, and found to hold no hand)
-    if box is not None:
-        top, bottom, left, right = box
-        pixels = np.ascontiguousarray(pixels[top:bottom, left:right])
-        to_image[:, 2] += to_image[:, :2] @ [left, top]
-        meta["film_box"] = list(box)
+    pixels, to_image, meta = _the_film(pixels)
     skew = _skewness(pixels)  # (once: every reading below asks for it)
     result = _measure_readings(radiograph, pixels, params, skew)
     result.issues += _tips_in_tissue(result, pixels)
@@ -343,6 +320,44 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
 TILT_INSET = 2
 
 
+def _the_film(pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
+    """The film to read in `pixels`, the affine back to them, and what was done.
+
+    The affine is 2 x 3, on (x, y), from the film read to `pixels`; what was done is
+    ``film_tilt`` and ``film_box`` (:class:`Measurement`'s ``meta``), empty when the image
+    is read as it is.
+
+    A film turned inside the image on a flat surround (scanned askew, turned onto a constant
+    fill; :func:`xrayjoints.hand.film_tilt`) is turned upright, :data:`TILT_INSET` pixels
+    inside its edges; else a film smaller than the image (padded, scanned on a larger bed;
+    :func:`xrayjoints.hand.film_inside`) is cut out of its margins, unless what is left is
+    under 32 pixels (a speck on a blank image: read whole, and found to hold no hand). The
+    film is then read as if it filled the image: the digits' mask is found by sizes and
+    statistics relative to the image, and its border band clears the film's edges.
+    """
+    to_image = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    meta: dict[str, Any] = {}
+    tilt = film_tilt(pixels)
+    if tilt is not None:
+        (cx, cy), (fw, fh), angle = tilt
+        size = (max(32, int(fw) - 2 * TILT_INSET), max(32, int(fh) - 2 * TILT_INSET))
+        turn = cv2.getRotationMatrix2D((cx, cy), angle, 1.0)
+        turn[:, 2] += (size[0] / 2 - cx, size[1] / 2 - cy)
+        upright = cv2.warpAffine(
+            pixels, turn, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+        )
+        meta["film_tilt"] = angle
+        # (upright, the film is already cut to its rectangle)
+        return upright, cv2.invertAffineTransform(turn), meta
+    box = film_inside(pixels)
+    if box is None or min(box[1] - box[0], box[3] - box[2]) < 32:
+        return pixels, to_image, meta
+    top, bottom, left, right = box
+    to_image[:, 2] = (left, top)
+    meta["film_box"] = list(box)
+    return np.ascontiguousarray(pixels[top:bottom, left:right]), to_image, meta
+
+
 #: A reading that measured a digit where at least this many of the hand's digits were missing
 #: or without joints (``finger-missing``, ``joints-not-found``) is a partial one.
 PARTIAL_FAILED = 3
@@ -355,9 +370,10 @@ def _partial_reading(m: Measurement) -> list[Issue]:
     joints, the image was mostly not read as a hand (a band of film taken for
     the digits, a hand turned far, a faded film), and nothing checks the
     remaining ones: neither their identity (they are named by their place
-    among the digits found) nor their lengths against the hand's. On the
-    robustness copies of the real films (17 copies of 23 films), this flags 6 fingers,
-    4 of them more than 15 % off, 3 of those with no other warning.
+    among the digits found) nor their lengths against the hand's. On 17
+    robustness copies of the real films, before turned films were turned upright,
+    this flagged 6 fingers, 4 of them more than 15 % off, 3 of those with no other
+    warning (DHA 5245 turned 30 and 60 degrees); those copies now read right.
     """
     failed = {
         i.finger for i in m.issues if i.code in ("finger-missing", "joints-not-found") and i.finger
