@@ -10,6 +10,12 @@ opening removes what is thinner than a finger (film edges, letter strokes).
 
 The result is a mask of the digits and the narrow bones, at a working
 resolution whose long side is about 512 pixels.
+
+The disk and the threshold's statistics are the image's, so a film that does
+not fill the image is found first: one turned inside the image on a flat
+surround (:func:`film_tilt`), to be turned upright, and one inside flat margins
+(:func:`film_inside`), to be cut out; ``measure`` reads that film as if it filled
+the image.
 """
 
 from __future__ import annotations
