@@ -69,6 +69,14 @@ def _border_level(px: np.ndarray) -> float:
     return float(np.median(np.r_[px[0], px[-1], px[:, 0], px[:, -1]]))
 
 
+def _split_suffix(spec: str, suffixes: tuple[str, ...]) -> tuple[str, str]:
+    """`spec` without the first of `suffixes` it ends with, and that suffix ("" for none)."""
+    for suffix in suffixes:
+        if spec.endswith(suffix):
+            return spec[: -len(suffix)], suffix
+    return spec, ""
+
+
 def _inscribed(w: float, h: float, angle: float) -> tuple[float, float]:
     """The largest upright rectangle inside a w x h one turned by `angle` (radians), centred.
 
@@ -98,8 +106,9 @@ def transform(
     elif mode == "blur":
         px = cv2.GaussianBlur(px, (0, 0), 1.0)
     elif mode.startswith("rot"):
-        film, crop, rep = mode.endswith("film"), mode.endswith("crop"), mode.endswith("rep")
-        ang = float(mode[3:].removesuffix("film").removesuffix("crop").removesuffix("rep"))
+        spec, kind = _split_suffix(mode[3:], ("film", "crop", "rep"))
+        film, crop, rep = kind == "film", kind == "crop", kind == "rep"
+        ang = float(spec)
         m = cv2.getRotationMatrix2D((w / 2, h / 2), ang, 1.0)
         c, s = abs(m[0, 0]), abs(m[0, 1])
         nw, nh = int(h * s + w * c), int(h * c + w * s)
@@ -122,11 +131,9 @@ def transform(
             out = (x < 0) | (y < 0) | (x > x1 - x0 - 1) | (y > y1 - y0 - 1)
             x, y = np.where(out, np.nan, x), np.where(out, np.nan, y)
     elif mode.startswith("pad"):
-        spec = mode[3:]
-        level = _border_level(px)
-        for suffix, at in (("dark", 1.0), ("bright", 99.0)):
-            if spec.endswith(suffix):
-                spec, level = spec[: -len(suffix)], float(np.percentile(px, at))
+        spec, kind = _split_suffix(mode[3:], ("dark", "bright"))
+        at = {"dark": 1.0, "bright": 99.0}.get(kind)
+        level = _border_level(px) if at is None else float(np.percentile(px, at))
         f = float(spec)
         big_h, big_w = int(h * f), int(w * f)
         y0, x0 = (big_h - h) // 2, (big_w - w) // 3

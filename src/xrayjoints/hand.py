@@ -183,6 +183,23 @@ MARGIN_STEP = 2.0
 MARGIN_REACH = 0.35
 
 
+def _grid(pixels: npt.NDArray[np.floating]) -> tuple[int, npt.NDArray[np.float32]]:
+    """The grid the margins and a turned film's surround are sought on: stride and samples.
+
+    Every stride-th pixel each way, about :data:`MARGIN_SAMPLES` on the long side.
+    """
+    s = max(1, max(pixels.shape) // MARGIN_SAMPLES)
+    return s, np.ascontiguousarray(pixels[::s, ::s], np.float32)
+
+
+def _sides(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """`a`'s lines from each side in.
+
+    Rows from the top, from the bottom; columns from the left, from the right.
+    """
+    return a, a[::-1], a.T, a.T[::-1]
+
+
 def _noise_tolerance(dev: npt.NDArray[np.floating]) -> float:
     """A flat surround's tolerance: :data:`MARGIN_SIGMAS` noise sigmas, at least the floor.
 
@@ -210,7 +227,7 @@ def _margin_lines(
     cuts = [0, 0, 0, 0]
     levels = [0.0] * 4
     tols = [0.0] * 4
-    for side, lines in enumerate((a, a[::-1], a.T, a.T[::-1])):
+    for side, lines in enumerate(_sides(a)):
         level = float(np.median(lines[:2]))
         dev = np.abs(lines[:2] - level)
         tol = max(MARGIN_NOISE * float(np.percentile(dev, 98)), _noise_tolerance(dev))
@@ -258,8 +275,7 @@ def film_inside(pixels: npt.NDArray[np.floating]) -> tuple[int, int, int, int] |
     (10, 70, 30, 70)
     """
     h, w = pixels.shape
-    s = max(1, max(h, w) // MARGIN_SAMPLES)
-    sub = np.asarray(pixels[::s, ::s], np.float32)
+    s, sub = _grid(pixels)
     n_r, n_c = sub.shape
     box = [0, n_r, 0, n_c]  # (top, bottom, left, right), grid lines
     level = [0.0] * 4  # (of the margin each side's edge was found on)
@@ -272,7 +288,7 @@ def film_inside(pixels: npt.NDArray[np.floating]) -> tuple[int, int, int, int] |
         cuts, levels, tols = _margin_lines(a)
         # the step, on the span between the other sides' margins
         keep = [0, 0, 0, 0]
-        for side, lines in enumerate((a, a[::-1], a.T, a.T[::-1])):
+        for side, lines in enumerate(_sides(a)):
             k = cuts[side]
             if not k:
                 continue
@@ -357,9 +373,7 @@ def film_tilt(
     >>> round(angle), round(w / 10), round(h / 10)
     (-12, 20, 30)
     """
-    h, w = pixels.shape
-    s = max(1, max(h, w) // MARGIN_SAMPLES)
-    sub = np.ascontiguousarray(pixels[::s, ::s], np.float32)
+    s, sub = _grid(pixels)
     edge = _border(sub)
     level = float(np.median(edge))
     dev = np.abs(edge - level)

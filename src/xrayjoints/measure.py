@@ -264,6 +264,10 @@ def _find_fingers(
     return hm, fingers, side, conf, 1
 
 
+#: An image (or the film cut out of it) narrower than this, pixels, holds no hand.
+MIN_SIDE = 32
+
+
 def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Measurement:
     """Measure the finger joints on one radiograph.
 
@@ -303,7 +307,7 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
     """
     params = params or MeasureParams()
     pixels = np.asarray(radiograph.pixels, dtype=np.float32)
-    if pixels.ndim != 2 or min(pixels.shape) < 32:
+    if pixels.ndim != 2 or min(pixels.shape) < MIN_SIDE:
         raise NoHandFoundError(f"the image is too small to hold a hand ({pixels.shape})")
     pixels, to_image, meta = _the_film(pixels)
     skew = _skewness(pixels)  # (once: every reading below asks for it)
@@ -331,16 +335,18 @@ def _the_film(pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[str, Any
     fill; :func:`xrayjoints.hand.film_tilt`) is turned upright, :data:`TILT_INSET` pixels
     inside its edges; else a film smaller than the image (padded, scanned on a larger bed;
     :func:`xrayjoints.hand.film_inside`) is cut out of its margins, unless what is left is
-    under 32 pixels (a speck on a blank image: read whole, and found to hold no hand). The
-    film is then read as if it filled the image: the digits' mask is found by sizes and
-    statistics relative to the image, and its border band clears the film's edges.
+    under :data:`MIN_SIDE` pixels (a speck on a blank image: read whole, and found to hold
+    no hand). The film is then read as if it filled the image: the digits' mask is found by
+    sizes and statistics relative to the image, and its border band clears the film's edges.
     """
-    to_image = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
     meta: dict[str, Any] = {}
     tilt = film_tilt(pixels)
     if tilt is not None:
         (cx, cy), (fw, fh), angle = tilt
-        size = (max(32, int(fw) - 2 * TILT_INSET), max(32, int(fh) - 2 * TILT_INSET))
+        size = (
+            max(MIN_SIDE, int(fw) - 2 * TILT_INSET),
+            max(MIN_SIDE, int(fh) - 2 * TILT_INSET),
+        )
         turn = cv2.getRotationMatrix2D((cx, cy), angle, 1.0)
         turn[:, 2] += (size[0] / 2 - cx, size[1] / 2 - cy)
         upright = cv2.warpAffine(
@@ -350,12 +356,12 @@ def _the_film(pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[str, Any
         # (upright, the film is already cut to its rectangle)
         return upright, cv2.invertAffineTransform(turn), meta
     box = film_inside(pixels)
-    if box is None or min(box[1] - box[0], box[3] - box[2]) < 32:
-        return pixels, to_image, meta
+    if box is None or min(box[1] - box[0], box[3] - box[2]) < MIN_SIDE:
+        return pixels, np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]), meta
     top, bottom, left, right = box
-    to_image[:, 2] = (left, top)
     meta["film_box"] = list(box)
-    return np.ascontiguousarray(pixels[top:bottom, left:right]), to_image, meta
+    shift = np.array([[1.0, 0.0, left], [0.0, 1.0, top]])
+    return np.ascontiguousarray(pixels[top:bottom, left:right]), shift, meta
 
 
 #: A reading that measured a digit where at least this many of the hand's digits were missing
