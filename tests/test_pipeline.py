@@ -425,12 +425,7 @@ class TestFilmTilt:
 
     @staticmethod
     def _turned(film: np.ndarray, angle: float, fill: float) -> tuple[np.ndarray, np.ndarray]:
-        h, w = film.shape
-        turn = cv2.getRotationMatrix2D((w / 2, h / 2), angle, 1.0)
-        c, s = abs(turn[0, 0]), abs(turn[0, 1])
-        size = (int(h * s + w * c) + 40, int(h * c + w * s) + 40)
-        turn[:, 2] += (size[0] / 2 - w / 2, size[1] / 2 - h / 2)
-        return cv2.warpAffine(film, turn, size, borderValue=fill), turn
+        return _turn(film, angle, fill, margin=40)
 
     @given(
         st.integers(0, 1000),
@@ -2713,6 +2708,20 @@ def test_real_rsna_reaches_the_recorded_level(real_data):
     assert pct.mean() <= 2.8  # (2.5: few gross errors; 3.3 with skin widths as wide as a neighbour)
 
 
+def _turn(
+    px: np.ndarray, angle: float, fill: float, margin: int = 0
+) -> tuple[np.ndarray, np.ndarray]:
+    """`px` turned by `angle` degrees (bilinear) on a canvas filled with `fill`, and the affine
+    map of its points (x, y). The canvas just holds the turned image, `margin` pixels wider
+    and taller."""
+    h, w = px.shape
+    rot = cv2.getRotationMatrix2D((w / 2, h / 2), angle, 1.0)
+    c, s = abs(rot[0, 0]), abs(rot[0, 1])
+    size = (int(h * s + w * c) + margin, int(h * c + w * s) + margin)
+    rot[:, 2] += (size[0] / 2 - w / 2, size[1] / 2 - h / 2)
+    return cv2.warpAffine(px, rot, size, flags=cv2.INTER_LINEAR, borderValue=fill), rot
+
+
 def _turned(real_data, name, key, angle):
     """A real film turned by `angle` degrees on a canvas of its border's level, and its
     manual points (CMC left out) turned with it, as scripts/bench_robustness.py does."""
@@ -2720,13 +2729,8 @@ def _turned(real_data, name, key, angle):
 
     base = real_data / name
     px = np.asarray(load_radiograph(base / "images" / key).pixels, np.float32)
-    h, w = px.shape
-    rot = cv2.getRotationMatrix2D((w / 2, h / 2), angle, 1.0)
-    c, s = abs(rot[0, 0]), abs(rot[0, 1])
-    nw, nh = int(h * s + w * c), int(h * c + w * s)
-    rot[:, 2] += (nw / 2 - w / 2, nh / 2 - h / 2)
     fill = float(np.median(np.r_[px[0], px[-1], px[:, 0], px[:, -1]]))
-    px = cv2.warpAffine(px, rot, (nw, nh), flags=cv2.INTER_LINEAR, borderValue=fill)
+    px, rot = _turn(px, angle, fill)
     manual = pd.read_csv(base / "landmarks.csv")
     manual = manual[(manual.image == key) & (manual.landmark != "CMC")]
     xy = manual[["x", "y"]].to_numpy(float) @ rot[:, :2].T + rot[:, 2]
