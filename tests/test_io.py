@@ -29,12 +29,29 @@ class TestRaster:
         assert rg.spacing_mm is None
         assert rg.side is None
 
-    def test_png_12_bit_in_16(self, tmp_path):
-        arr = (gradient(dtype=np.uint16) >> 4).astype(np.uint16)  # values < 4096
+    @pytest.mark.parametrize("bits", [8, 10, 12, 14])
+    @pytest.mark.parametrize("ext", ["png", "tif"])
+    def test_fewer_bits_in_16(self, tmp_path, bits, ext):
+        # (a detector's 10, 12 or 14 bits in a 16-bit file: the grey scale is the data's,
+        # not a quarter or less of the file's)
+        arr = (gradient(dtype=np.uint16) >> (16 - bits)).astype(np.uint16)
+        assert 2 ** (bits - 1) <= arr.max() < 2**bits
+        if ext == "png":
+            cv2.imwrite(str(tmp_path / "a.png"), arr)
+        else:
+            tifffile.imwrite(tmp_path / "a.tif", arr)
+        rg = load_radiograph(tmp_path / f"a.{ext}")
+        assert rg.meta["bit_depth"] == bits
+        np.testing.assert_allclose(rg.pixels, arr / (2**bits - 1), atol=1e-6)
+        assert rg.pixels.max() > 0.5
+
+    def test_16_bit_data_that_fills_the_scale(self, tmp_path):
+        arr = (gradient(dtype=np.uint16) >> 2).astype(np.uint16)  # (14 bits' worth ...)
+        arr[0, 0] = 2**14  # (... and one value past them: the file's 16 bits are the data's)
         cv2.imwrite(str(tmp_path / "a.png"), arr)
         rg = load_radiograph(tmp_path / "a.png")
-        assert rg.meta["bit_depth"] == 12
-        np.testing.assert_allclose(rg.pixels, arr / 4095, atol=1e-6)
+        assert rg.meta["bit_depth"] == 16
+        np.testing.assert_allclose(rg.pixels, arr / 65535, atol=1e-6)
 
     def test_jpeg(self, tmp_path):
         arr = gradient()

@@ -233,15 +233,27 @@ def _check_size(rows: int, cols: int, max_pixels: int) -> None:
         )
 
 
+#: The data's bit depths a 16-bit PNG or TIFF (which has no field for it) may hold: the
+#: smallest that holds the image's largest value is taken (detectors write 10, 12 or 14
+#: bits into a 16-bit file, and 8-bit data is sometimes saved as 16).
+DATA_BITS = (8, 10, 12, 14)
+
+
 def _to_float(arr: np.ndarray, bits: int | None = None) -> tuple[np.ndarray, int]:
-    """Scale an integer or float image to float32 0..1; return it and its bit depth."""
+    """Scale an integer or float image to float32 0..1; return it and its bit depth.
+
+    Integers are divided by the largest value of their bit depth: `bits`, or the dtype's;
+    for 16-bit data the smallest of :data:`DATA_BITS` that holds the largest value (else
+    16). 14-bit data read as 16-bit would fill a quarter of the grey scale.
+    """
     if arr.dtype == np.bool_:
         return arr.astype(np.float32), 1
     if np.issubdtype(arr.dtype, np.integer):
         if bits is None:
             bits = arr.dtype.itemsize * 8
-            if arr.dtype == np.uint16 and int(arr.max()) < 4096:
-                bits = 12
+            if arr.dtype == np.uint16:
+                top = int(arr.max()) if arr.size else 0
+                bits = next((b for b in DATA_BITS if top < 2**b), 16)
         return (arr.astype(np.float32) / float(2**bits - 1)).clip(0, 1), bits
     arr = arr.astype(np.float32)
     lo, hi = float(np.nanmin(arr)), float(np.nanmax(arr))
