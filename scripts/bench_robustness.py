@@ -34,6 +34,10 @@ Transforms:
   downscaled 2x.
 - ``lowcontrast``: the grey range compressed to a quarter, with noise; ``gamma``: gamma 2.2;
   ``negative``: inverted (bone dark), as a PNG exported from a MONOCHROME1 image may be.
+- ``grain``: Gaussian noise of SD 0.01 (2.5 grey levels of 8 bits) on every pixel, a grainy
+  film or a noisy detector; ``jpegQ`` (e.g. ``jpeg50``): saved as an 8-bit JPEG of quality Q
+  and read back, as archives and web exports are; ``mirror``: flipped left to right, the
+  left hands of the sets read as right hands.
 - ``workN`` (e.g. ``work460``): the film as stored, read with a working image of N pixels on its
   long side (``MeasureParams.work_long_side``; default 512). The digits' mask, their widths
   and every window measured in widths then come out a little different, as they do on a film
@@ -61,7 +65,7 @@ from xrayjoints.measure import MeasureParams, measure
 
 MODES = (
     "none,shift,blur,rot5,rot-10,rot30,rot45,rot60,rot90,rot10film,rot-10rep,rot30rep,pad1.6,"
-    "pad1.6dark,pad1.6bright,half,lowcontrast,gamma,negative"
+    "pad1.6dark,pad1.6bright,half,lowcontrast,gamma,negative,grain,jpeg50,mirror"
 ).split(",")
 
 
@@ -151,6 +155,17 @@ def transform(
         px = np.clip(px, 0, 1) ** 2.2
     elif mode == "negative":
         px = 1.0 - px
+    elif mode == "grain":
+        px = px + np.random.default_rng(0).normal(0, 0.01, px.shape).astype(np.float32)
+    elif mode.startswith("jpeg") and mode[4:].isdigit() and 1 <= int(mode[4:]) <= 100:
+        _, buf = cv2.imencode(
+            ".jpg",
+            np.round(np.clip(px, 0, 1) * 255).astype(np.uint8),
+            [cv2.IMWRITE_JPEG_QUALITY, int(mode[4:])],
+        )
+        px = cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE).astype(np.float32) / 255
+    elif mode == "mirror":
+        px, x = px[:, ::-1], w - 1 - x
     else:
         raise ValueError(f"unknown transform {mode!r}")
     return np.ascontiguousarray(px, dtype=np.float32), x, y

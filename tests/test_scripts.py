@@ -65,7 +65,7 @@ def test_a_cropped_turn_leaves_no_fill_in_the_image():
 
 def test_unknown_transform_is_refused():
     with pytest.raises(ValueError, match="unknown transform"):
-        transform(np.zeros((8, 8), np.float32), np.zeros(1), np.zeros(1), "mirror")
+        transform(np.zeros((8, 8), np.float32), np.zeros(1), np.zeros(1), "swirl")
 
 
 def test_a_working_size_mode_leaves_the_film_as_stored():
