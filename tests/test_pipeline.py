@@ -2812,7 +2812,8 @@ def test_real_film_turned_60_degrees_two_against_two(real_data, monkeypatch, rul
     monkeypatch.setattr(M, "film_tilt", lambda pixels: None)
     px, manual = _turned(real_data, "rsna", "1555.png", 60)
     if not rule:
-        monkeypatch.setattr(M, "_THUMB_BONES", np.inf)  # (no thumb to decide)
+        monkeypatch.setattr(M, "_THUMB_BONES", np.inf)  # (no thumb to decide ...
+        monkeypatch.setattr(M, "ODD_THUMB", np.inf)  # ... nor to choose again)
     m = measure(Radiograph(px, None, None, {}))
     assert (_share_within_3pct(m, manual, "1555.png") >= 0.55) == rule  # (11 of 19)
 
@@ -2929,3 +2930,26 @@ def test_real_film_turned_45_degrees_loses_its_edge(real_data, monkeypatch):
         and np.hypot(*(thumb[["x", "y"]].to_numpy() - ip[["x", "y"]].to_numpy())[0]) < 15
     )
     assert _share_within_3pct(m, manual, "1643.png") >= 0.4  # (9 of 19)
+
+
+@pytest.mark.parametrize("rule", [True, False])
+def test_real_thumb_twice_too_long_is_measured_again(real_data, monkeypatch, rule):
+    """DHA 5245 turned 5 degrees (turned upright again, as scripts/bench_robustness.py's
+    ``rot5``): the thumb's IP joint space was missed, the IP put on its MCP and the MCP in the
+    carpus, a thumb 2.07 times as long as the fingers give (MCP 128 % off, with only an
+    ``implausible-length`` warning). Its joints are now chosen again with that length as a
+    prior, as an odd finger's are (MCP 6 % off)."""
+    import xrayjoints.measure as M
+
+    if not rule:
+        monkeypatch.setattr(M, "ODD_THUMB", np.inf)
+    px, manual = _turned(real_data, "dha", "5245.png", 5)
+    m = measure(Radiograph(px, None, None, {}))
+    man = manual[manual.finger == "thumb"].set_index("landmark")
+    got = m.landmarks_table("a").query("finger == 'thumb'").set_index("landmark")
+    length = np.hypot(*(man.loc["TUFT", ["x", "y"]] - man.loc["MCP", ["x", "y"]]))
+    off = np.hypot(*(got.loc["MCP", ["x", "y"]] - man.loc["MCP", ["x", "y"]])) / length
+    assert (off < 0.1) == rule and (rule or off > 0.5)
+    codes = {(i.code, i.finger) for i in m.issues}
+    assert (("length-from-hand", "thumb") in codes) == rule
+    assert (("implausible-length", "thumb") in codes) != rule

@@ -761,27 +761,34 @@ def _measure_once(
         result.axes[finger] = axis
         doubts[finger] = issues
         along[finger] = (profile, positions)
-    # a finger much longer or shorter than the hand's others say: its joints chosen again,
+    # a digit much longer or shorter than the hand's fingers say: its joints chosen again,
     # with the length they give as a prior, and kept (with a warning) when every joint is
     # found and that length then fits
     first = [lm for f in marks for lm in marks[f]]
-    for finger, (ratio, distance) in _odd_fingers(first).items():
+    odd = _odd_fingers(first)
+    if "thumb" in marks and (thumb := _odd_thumb(first, ODD_THUMB)) is not None:
+        odd = {"thumb": thumb, **odd}
+    for finger, (ratio, distance) in odd.items():
         cand = fingers[finger]
         again = _measure_digit(
             pixels, finger, cand, widths[finger], conf, params, tracks[finger], distance
         )
         trial = [lm for f in marks for lm in (again[1] if f == finger else marks[f])]
-        if not {*JOINTS[finger], "TUFT"} <= {lm.name for lm in again[1]} or (
-            finger in _odd_fingers(trial)
-        ):
+        still = (
+            _odd_thumb(trial, ODD_THUMB) is not None
+            if finger == "thumb"
+            else finger in _odd_fingers(trial)
+        )
+        if still or not {*JOINTS[finger], "TUFT"} <= {lm.name for lm in again[1]}:
             continue
         result.axes[finger], marks[finger], doubts[finger] = again[0], again[1], again[2]
         doubts[finger].append(
             Issue(
                 "warning",
                 "length-from-hand",
-                f"the {finger}'s joints were chosen again with the length the other fingers "
-                f"give (the first choice made it {ratio:.2f} times as long); check the overlay",
+                f"the {finger}'s joints were chosen again with the length the "
+                f"{'fingers' if finger == 'thumb' else 'other fingers'} give (the first choice "
+                f"made it {ratio:.2f} times as long); check the overlay",
             )
         )
         along[finger] = (again[3], again[4])
@@ -809,6 +816,10 @@ def _measure_once(
 #: fingers give for it (with the usual ratios between fingers) is measured wrong somewhere: on the
 #: 23 real films no finger is off by more than 1.08 times. Its joints are then chosen again.
 ODD_LENGTH = 1.2
+#: A thumb this many times longer or shorter than the fingers give for it has its joints chosen
+#: again, as an odd finger's are (the correct thumbs of the real films and their robustness copies
+#: give 0.89-1.12; a thumb whose IP was missed and whose MCP went into the carpus, about 2).
+ODD_THUMB = 1.2
 #: A digit this many times longer or shorter gets an ``implausible-length`` warning (its joints
 #: are not chosen again): on the robustness copies of the real films the fingers measured right
 #: give 0.87-1.13 and the thumbs 0.89-1.12, and all six phantom fingers between 1.15 and 1.2 are
@@ -843,21 +854,31 @@ def _index_lengths(landmarks: list[Landmark]) -> tuple[dict[str, float], float |
     return v, share("thumb", _THUMB_BONES)
 
 
-def _odd_thumb(landmarks: list[Landmark]) -> float | None:
+def _odd_thumb(landmarks: list[Landmark], limit: float = ODD_WARN) -> tuple[float, float] | None:
     """The thumb's MCP->TUFT length over what the fingers give for it, when it is odd.
 
     As for a finger (:func:`_odd_fingers`): with three fingers or more, a thumb more
-    than :data:`ODD_WARN` times longer or shorter than the median of the fingers say
+    than `limit` times longer or shorter than the median of the fingers say
     (in the thumb's usual share of the index's length) is a thumb whose axis ran into the
-    palm, or another digit taken for it. On the 23 real films and their robustness copies
+    palm, another digit taken for it, or a thumb whose joints were taken one apart (its
+    IP missed, the MCP put in the carpus). On the 23 real films and their robustness copies
     the correct thumbs give 0.89-1.12 times; the realistic and hard phantoms 0.89-1.52
-    (that one with three fingers far off). None when the thumb is not odd or not measured.
+    (that one with three fingers far off).
+
+    Returns
+    -------
+    tuple of (ratio, distance) or None
+        Its length over what the fingers give, and that MCP->TUFT distance (pixels); None
+        when the thumb is not odd or not measured.
     """
     v, thumb = _index_lengths(landmarks)
     if len(v) < 3 or thumb is None:
         return None
-    ratio = thumb / float(np.median(list(v.values())))
-    return None if 1 / ODD_WARN <= ratio <= ODD_WARN else ratio
+    typical = float(np.median(list(v.values())))
+    ratio = thumb / typical
+    if 1 / limit <= ratio <= limit:
+        return None
+    return ratio, typical * _THUMB_BONES / _FINGER_BONES["index"]
 
 
 def _odd_fingers(
@@ -913,7 +934,7 @@ def _odd_lengths(landmarks: list[Landmark]) -> list[Issue]:
     """
     odd = {f: ratio for f, (ratio, _) in _odd_fingers(landmarks, ODD_WARN).items()}
     if (thumb := _odd_thumb(landmarks)) is not None:
-        odd["thumb"] = thumb
+        odd["thumb"] = thumb[0]
     return [
         Issue(
             "warning",
