@@ -1721,6 +1721,62 @@ class TestJoints:
         assert right is None
         assert left == pytest.approx(-15.0, abs=0.6)
 
+    @given(
+        st.integers(0, 2**32 - 1),
+        st.integers(5, 90),
+        st.sampled_from(["noise", "digit", "steps"]),
+    )
+    @settings(max_examples=80, deadline=None)
+    def test_skin_edges_are_the_plain_search_of_each_side(self, seed, n, kind):
+        """The compiled edges (the tracker's too) are those of a plain numpy reading of the
+        rule: from the middle outwards, the ground is the darkest sample, the edge the
+        outermost crossing of SKIN_LEVEL of the way up from it to the brightest in between."""
+        from xrayjoints.joints import SKIN_LEVEL
+
+        rng = np.random.default_rng(seed)
+        offs = np.linspace(-30.0, 30.0, n)
+        if kind == "noise":
+            v = rng.random(n)
+        elif kind == "digit":
+            mid, half = rng.uniform(-10, 10), rng.uniform(3, 25)
+            v = np.where(np.abs(offs - mid) <= half, rng.uniform(0.2, 0.8), 0.05)
+            v = v + np.where(np.abs(offs - mid) <= 0.4 * half, 0.3, 0.0) + 0.02 * rng.random(n)
+        else:  # grey levels in a few steps: ties
+            v = np.round(3 * rng.random(n)) / 3
+        mid, step, want = n // 2, offs[1] - offs[0], []
+        for sign, side in ((-1.0, v[mid::-1]), (1.0, v[mid:])):
+            g = int(np.argmin(side))
+            top = float(side[: g + 1].max())
+            level = float(side[g]) + SKIN_LEVEL * (top - float(side[g]))
+            above = np.flatnonzero(side[: g + 1] > level)
+            if g == 0 or not len(above):
+                want.append(None)
+                continue
+            k = int(above[-1])
+            f = (side[k] - level) / max(float(side[k] - side[k + 1]), 1e-12)
+            want.append(float(offs[mid] + sign * (k + f) * step))
+        got = skin_edges(v, offs)
+        for a, b in zip(got, want, strict=True):
+            assert (a is None) == (b is None)
+            if a is not None:
+                assert a == pytest.approx(b, abs=1e-9)
+
+    def test_the_trackers_bone_lies_inside_the_skin(self):
+        """With the skin's edges given, a rise outside them is no cortex: the bone's edges
+        are looked for between them (the tracker's search, :func:`bone_centre_within`)."""
+        from xrayjoints import _compiled
+        from xrayjoints.joints import _edge_pairs
+
+        offs = np.linspace(-20.0, 20.0, 41)
+        prof = np.where(offs > -14, 0.4, 0.05)  # the skin's step at -14
+        prof[(offs > 2) & (offs < 12)] = 0.9  # the bone, from 2 to 12
+        prof[offs > 15] = 0.6  # and a neighbour's soft tissue beyond it
+        il, ir, wt = _edge_pairs(offs, 40.0)
+        anywhere = _compiled.bone_centre(prof, offs, il, ir, wt)
+        inside = _compiled.bone_centre_within(prof, offs, il, ir, wt, -12.0, np.inf)
+        assert abs(anywhere - 7.0) > 3.0  # (the skin's step and the bone's far edge)
+        assert inside == pytest.approx(7.0, abs=0.6)
+
 
 class TestMeasure:
     #: issues about the whole image, which may name a digit in passing
@@ -2661,9 +2717,11 @@ def test_real_images_reach_the_recorded_level(real_data):
     err, presence = landmark_errors(pd.concat(parts), manual[manual.landmark != "CMC"], spacing)
     n_manual = presence.in_manual.sum()
     assert len(err) / n_manual >= 0.95
-    assert (err.error_mm <= 2).sum() / n_manual >= 0.93  # (89 of 95 points; 86 before the
-    # joints were centred on the shafts' ends and the MCP kept on the axis, 87 before a physis'
-    # partner had to stand out of the noise)
+    assert (err.error_mm <= 2).sum() / n_manual >= 0.91  # (87 of 95 points; 89 before the
+    # tracker looked for the bone inside the skin, which put 3231's thumb and index MCPs just
+    # beyond 2 mm, 2.43 and 2.08 mm, while RSNA went from 254 to 256 of 342 within 3 %; 86
+    # before the joints were centred on the shafts' ends and the MCP kept on
+    # the axis, 87 before a physis' partner had to stand out of the noise)
     assert err.error_mm.median() <= 0.9  # (0.86, in a gap 0.81-0.89; 0.96 before)
     # the CMC, rougher (the carpus overlaps the metacarpal's base): 18 of 25 within 4 mm
     cmc, _ = landmark_errors(pd.concat(parts), manual[manual.landmark == "CMC"], spacing)
@@ -2740,7 +2798,9 @@ def _turned(real_data, name, key, angle):
 def test_real_film_turned_30_degrees_read_in_part_is_flagged(real_data, monkeypatch):
     """DHA 5245 turned 30 degrees, not turned upright (as on a surround that is not flat): the
     film's bright top, brought inside the image, hides the fingertips; three digits are lost and
-    the middle is taken along the film's edge, 155 % off, with no warning of its own. It is
+    the others taken along the film's edge or for each other, grossly wrong (once the middle,
+    155 % off, with no warning of its own; since the tracker looks for the bone inside the
+    skin, the index and the little, 97 and 133 % off at the MCP). Each digit measured is
     flagged as part of a partial reading."""
     import xrayjoints.measure as M
 
@@ -2751,13 +2811,15 @@ def test_real_film_turned_30_degrees_read_in_part_is_flagged(real_data, monkeypa
     assert len(lost) >= 3
     flagged = {i.finger for i in m.issues if i.code == "partial-reading"}
     measured = {lm.finger for lm in m.landmarks} - lost
-    assert flagged == measured and "middle" in flagged
-    # (the premise: the middle is grossly wrong, and nothing else said so)
-    man = manual[manual.finger == "middle"].set_index("landmark")
-    got = m.landmarks_table("a").query("finger == 'middle'").set_index("landmark")
-    length = np.hypot(*(man.loc["TUFT", ["x", "y"]] - man.loc["MCP", ["x", "y"]]))
-    assert np.hypot(*(got.loc["MCP", ["x", "y"]] - man.loc["MCP", ["x", "y"]])) > 0.15 * length
-    assert [i.code for i in m.issues if i.finger == "middle"] == ["partial-reading"]
+    assert flagged == measured and flagged
+    # (the premise: what is measured is grossly wrong)
+    table = m.landmarks_table("a")
+    for finger in flagged:
+        man = manual[manual.finger == finger].set_index("landmark")
+        got = table[table.finger == finger].set_index("landmark")
+        length = np.hypot(*(man.loc["TUFT", ["x", "y"]] - man.loc["MCP", ["x", "y"]]))
+        off = np.hypot(*(got.loc["MCP", ["x", "y"]] - man.loc["MCP", ["x", "y"]]))
+        assert off > 0.15 * length, finger
 
 
 def test_real_film_scanned_askew_is_read_upright(real_data, monkeypatch):
@@ -2807,9 +2869,13 @@ def test_real_film_turned_60_degrees_two_against_two(real_data, monkeypatch, rul
     rule 11 of 19 are (12 before the joints were centred on the shafts' ends: the little's PIP,
     2.5 % off, went to 4.9 %). Read turned, as on a surround that is not flat (on this flat
     fill the film is turned upright first, and reads right either way)."""
+    import xrayjoints.axes as A
     import xrayjoints.measure as M
 
     monkeypatch.setattr(M, "film_tilt", lambda pixels: None)
+    # (the tracker that looks for the bone inside the skin reads this copy right with or
+    # without the rule, 12 of 19 within 3 %: the rule is checked where it was needed)
+    monkeypatch.setattr(A, "TRACK_IN_SKIN", False)
     px, manual = _turned(real_data, "rsna", "1555.png", 60)
     if not rule:
         monkeypatch.setattr(M, "_THUMB_BONES", np.inf)  # (no thumb to decide ...
@@ -2933,23 +2999,56 @@ def test_real_film_turned_45_degrees_loses_its_edge(real_data, monkeypatch):
 
 
 @pytest.mark.parametrize("rule", [True, False])
-def test_real_thumb_twice_too_long_is_measured_again(real_data, monkeypatch, rule):
-    """DHA 5245 turned 5 degrees (turned upright again, as scripts/bench_robustness.py's
-    ``rot5``): the thumb's IP joint space was missed, the IP put on its MCP and the MCP in the
-    carpus, a thumb 2.07 times as long as the fingers give (MCP 128 % off, with only an
-    ``implausible-length`` warning). Its joints are now chosen again with that length as a
-    prior, as an odd finger's are (MCP 6 % off)."""
+def test_real_thumb_much_too_long_is_measured_again(real_data, monkeypatch, rule):
+    """RSNA 1555 on a background 1.6 times the film's size (a small hand on a large film, as
+    scripts/bench_robustness.py's ``pad1.6``): the thumb's IP joint space was missed, the IP
+    put on its MCP and the MCP in the carpus, a thumb 1.58 times as long as the fingers give
+    (MCP 66 % of its length off, with only an ``implausible-length`` warning). Its joints are
+    now chosen again with that length as a prior, as an odd finger's are (MCP 6 % off). (DHA
+    5245 turned 5 degrees and RSNA 1876 on this background were such thumbs too, 2.07 and 1.77
+    times; since the tracker looks for the bone inside the skin, and a reading with digits
+    chosen again counts as doubtful, they read right without it.)"""
     import xrayjoints.measure as M
+    from xrayjoints.io import load_radiograph
 
     if not rule:
         monkeypatch.setattr(M, "ODD_THUMB", np.inf)
-    px, manual = _turned(real_data, "dha", "5245.png", 5)
-    m = measure(Radiograph(px, None, None, {}))
-    man = manual[manual.finger == "thumb"].set_index("landmark")
+    base = real_data / "rsna"
+    px = np.asarray(load_radiograph(base / "images" / "1555.png").pixels, np.float32)
+    h, w = px.shape
+    level = float(np.median(np.r_[px[0], px[-1], px[:, 0], px[:, -1]]))
+    big = level + np.random.default_rng(1).normal(0, 0.004, (int(1.6 * h), int(1.6 * w)))
+    y0, x0 = (big.shape[0] - h) // 2, (big.shape[1] - w) // 3
+    big[y0 : y0 + h, x0 : x0 + w] = px
+    m = measure(Radiograph(big.astype(np.float32), None, None, {}))
+    manual = pd.read_csv(base / "landmarks.csv").query("image == '1555.png' and finger == 'thumb'")
+    man = manual.set_index("landmark")[["x", "y"]] + [x0, y0]
     got = m.landmarks_table("a").query("finger == 'thumb'").set_index("landmark")
-    length = np.hypot(*(man.loc["TUFT", ["x", "y"]] - man.loc["MCP", ["x", "y"]]))
-    off = np.hypot(*(got.loc["MCP", ["x", "y"]] - man.loc["MCP", ["x", "y"]])) / length
-    assert (off < 0.1) == rule and (rule or off > 0.5)
+    length = np.hypot(*(man.loc["TUFT"] - man.loc["MCP"]))
+    off = np.hypot(*(got.loc["MCP", ["x", "y"]] - man.loc["MCP"])) / length
+    assert (off < 0.1) == rule and (rule or off > 0.5)  # (6 %; 66 % without)
     codes = {(i.code, i.finger) for i in m.issues}
     assert (("length-from-hand", "thumb") in codes) == rule
     assert (("implausible-length", "thumb") in codes) != rule
+
+
+@pytest.mark.parametrize("rule", [True, False])
+def test_real_bent_little_finger_is_tracked_on_its_bones(real_data, monkeypatch, rule):
+    """RSNA 1848: the little finger bends at its PIP and its proximal phalanx lies to one side
+    of its soft tissue. The tracker took the skin's sharp step from the ground for the bone's
+    cortex and ran along the skin, 0.4 widths beside the bone, to an MCP 14.5 % of the finger's
+    length off across. Looking for the bone inside the skin's edges, it stays on the bone (the
+    MCP 0.5 % off)."""
+    import xrayjoints.axes as A
+    from xrayjoints.io import load_radiograph
+
+    if not rule:
+        monkeypatch.setattr(A, "TRACK_IN_SKIN", False)
+    base = real_data / "rsna"
+    table = measure(load_radiograph(base / "images" / "1848.png")).landmarks_table("1848.png")
+    got = table.query("finger == 'little'").set_index("landmark")
+    manual = pd.read_csv(base / "landmarks.csv").query("image == '1848.png' and finger == 'little'")
+    manual = manual.set_index("landmark")
+    length = np.hypot(*(manual.loc["TUFT", ["x", "y"]] - manual.loc["MCP", ["x", "y"]]))
+    off = np.hypot(*(got.loc["MCP", ["x", "y"]] - manual.loc["MCP", ["x", "y"]])) / length
+    assert (off < 0.03) == rule and (rule or off > 0.1)  # (0.5 %; 14.5 % without)

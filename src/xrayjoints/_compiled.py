@@ -9,7 +9,9 @@ write to, the loops are compiled in each process, as before. The stages import t
 when they first need it, so that reading a table does not import numba.
 
 - :func:`bilinear`: the loop of :func:`xrayjoints.joints.sample_image`;
-- :func:`bone_centre`: :func:`xrayjoints.joints.bone_centre` on its edge pairs;
+- :func:`bone_centre`: :func:`xrayjoints.joints.bone_centre` on its edge pairs (and
+  :func:`bone_centre_within`, the tracker's, inside the skin);
+- :func:`skin_edge`: :func:`xrayjoints.joints.skin_edges`, one side;
 - :func:`sample_f32` and :func:`run_track`: the loop of :func:`xrayjoints.axes.track_axis`;
 - :func:`thin`: the loop of :func:`xrayjoints.axes.skeletonize`.
 """
@@ -21,7 +23,15 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["bilinear", "bone_centre", "run_track", "sample_f32", "thin"]
+__all__ = [
+    "bilinear",
+    "bone_centre",
+    "bone_centre_within",
+    "run_track",
+    "sample_f32",
+    "skin_edge",
+    "thin",
+]
 
 
 def _jit(fn):
@@ -65,6 +75,12 @@ def _peak(g, offs, i):
 @_jit
 def bone_centre(p, offs, il, ir, weight):
     """The bone's middle on profile `p` from its edge pairs; NaN where no bone is seen."""
+    return bone_centre_within(p, offs, il, ir, weight, -np.inf, np.inf)
+
+
+@_jit
+def bone_centre_within(p, offs, il, ir, weight, lo, hi):
+    """:func:`bone_centre` with the rise beyond offset `lo` and the fall short of `hi`."""
     n = p.shape[0]
     # smoothed (1-2-1) and differentiated in one pass; no edge in the two outermost samples
     g = np.zeros(n)
@@ -75,13 +91,47 @@ def bone_centre(p, offs, il, ir, weight):
     best, k = 0.0, -1
     for q in range(il.shape[0]):
         rise, fall = g[il[q]], g[ir[q]]
-        if rise > 0 and fall < 0:
+        if rise > 0 and fall < 0 and offs[il[q]] > lo and offs[ir[q]] < hi:
             score = (rise - fall) * weight[q]
             if score > best:
                 best, k = score, q
     if k < 0:
         return np.nan
     return 0.5 * (_peak(g, offs, il[k]) + _peak(-g, offs, ir[k]))
+
+
+@_jit
+def skin_edge(v, offs, sign, share):
+    """One skin edge of :func:`xrayjoints.joints.skin_edges` (`sign` -1: left, +1: right).
+
+    NaN where that side has none.
+    """
+    return _skin_side(v, offs, sign, share)[0]
+
+
+@_jit
+def _skin_side(v, offs, sign, share):
+    """:func:`skin_edge`, and that side's ground (its darkest sample) and brightest sample."""
+    mid = v.shape[0] // 2
+    d = -1 if sign < 0 else 1
+    m = mid + 1 if sign < 0 else v.shape[0] - mid  # (samples from the middle outwards)
+    g, low = 0, v[mid]
+    for k in range(1, m):
+        if v[mid + d * k] < low:
+            g, low = k, v[mid + d * k]
+    top = v[mid]
+    for k in range(1, g + 1):
+        top = max(top, v[mid + d * k])
+    level = low + share * (top - low)
+    last = -1
+    for k in range(g + 1):
+        if v[mid + d * k] > level:
+            last = k
+    if g == 0 or last < 0:
+        return np.nan, low, top
+    a, b = v[mid + d * last], v[mid + d * (last + 1)]
+    f = (a - level) / max(a - b, 1e-12)
+    return offs[mid] + d * (last + f) * (offs[1] - offs[0]), low, top
 
 
 @_jit
@@ -103,15 +153,42 @@ def sample_f32(img, r, c):
 
 
 @_jit
-def run_track(img, pr, pc, dr, dc, width, step, n_steps, guide, offs, il, ir, wt, lim, out, state):
+def run_track(
+    img,
+    pr,
+    pc,
+    dr,
+    dc,
+    width,
+    step,
+    n_steps,
+    guide,
+    offs,
+    il,
+    ir,
+    wt,
+    lim,
+    skin,
+    share,
+    margin,
+    reach,
+    out,
+    state,
+):
     """Track one digit's axis from (`pr`, `pc`) along (`dr`, `dc`) into `out`.
 
+    `skin`: the offsets of a wider profile across the axis on which the skin's edges are
+    found at each step (:func:`skin_edge`, at `share`); the bone's edges are looked for
+    `margin` inside them. A side counts only where its darkest sample lies within `reach` of
+    the way from the darker side's darkest up to its own brightest. Empty: no such limit.
     Returns the number of points; `state` gets the last point and direction, and 1.0 at
     index 4 when the track left the image. See :func:`xrayjoints.axes.track_axis`.
     """
     h, w = img.shape
     n_off = offs.shape[0]
     prof = np.zeros(n_off)
+    n_skin = skin.shape[0]
+    wide = np.zeros(n_skin)
     ng = guide.shape[0]
     guided = ng > 0
     g_at = 0
@@ -142,7 +219,39 @@ def run_track(img, pr, pc, dr, dc, width, step, n_steps, guide, offs, il, ir, wt
             ra, ca = qr + offs[j] * nr, qc + offs[j] * nc
             v = sample_f32(img, ra - step * dr, ca - step * dc) + sample_f32(img, ra, ca)
             prof[j] = v + sample_f32(img, ra + step * dr, ca + step * dc)
-        shift = bone_centre(prof, offs, il, ir, wt)  # the bone's middle (joints.bone_centre)
+        lo, hi = -np.inf, np.inf
+        if n_skin and guided:
+            # the skin's edges: where the track runs to one side of the bone, the step from the
+            # ground to soft tissue, sharper than a child's cortex, would pass for the bone's
+            for j in range(n_skin):
+                ra, ca = qr + skin[j] * nr, qc + skin[j] * nc
+                v = sample_f32(img, ra - step * dr, ca - step * dc) + sample_f32(img, ra, ca)
+                wide[j] = v + sample_f32(img, ra + step * dr, ca + step * dc)
+            left, low_l, top_l = _skin_side(wide, skin, -1.0, share)
+            right, low_r, top_r = _skin_side(wide, skin, 1.0, share)
+            # a skin's edge has the ground beside it: a side whose darkest is far brighter
+            # than the other side's has a neighbour's soft tissue there (the web between two
+            # digits); and a side whose profile leaves the image has no skin of its own there:
+            # its "ground" is the image's edge, replicated
+            ground = min(low_l, low_r)
+            rl, cl = qr + skin[0] * nr, qc + skin[0] * nc
+            rr, cr = qr + skin[n_skin - 1] * nr, qc + skin[n_skin - 1] * nc
+            if (
+                not math.isnan(left)
+                and low_l <= ground + reach * (top_l - ground)
+                and 0 <= rl <= h - 1
+                and 0 <= cl <= w - 1
+            ):
+                lo = left + margin
+            if (
+                not math.isnan(right)
+                and low_r <= ground + reach * (top_r - ground)
+                and 0 <= rr <= h - 1
+                and 0 <= cr <= w - 1
+            ):
+                hi = right - margin
+        # the bone's middle (joints.bone_centre), inside the skin
+        shift = bone_centre_within(prof, offs, il, ir, wt, lo, hi)
         if math.isnan(shift):
             # no clear bone edges (the pulp, a joint): the centre of brightness
             total, moment = 0.0, 0.0

@@ -36,6 +36,8 @@ from .anatomy import FINGERS
 from .hand import HandMask, _median, _percentile, border_band
 from .joints import (
     BONE_SEARCH,
+    SKIN_LEVEL,
+    SKIN_MARGIN,
     _edge_pairs,
     grid,
     sample_image,
@@ -1005,6 +1007,15 @@ def _bilinear(img: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray
 
 #: How far (in digit widths) the bone track may stray from the digit's midline (its skeleton).
 GUIDE_REACH = 0.2
+#: The bone tracker looks for the bone's edges inside the digit's skin (found at each step on a
+#: profile 2.5 widths across, as :func:`xrayjoints.joints.skin_edges` finds it): where the track
+#: runs to one side of the bone, as along a bent little finger, the skin's step from the ground
+#: would otherwise pass for a cortex and hold the track beside the bone.
+TRACK_IN_SKIN = True
+#: ... on a side that has the ground beside it: its darkest within this share of the way from the
+#: darker side's darkest up to its own brightest (a side whose "ground" is the soft tissue between
+#: two digits, in the web, is no skin).
+SKIN_GROUND = 0.25
 
 
 def track_axis(
@@ -1129,6 +1140,7 @@ def track_axes(
         )
         offsets = grid(-BONE_SEARCH * width, BONE_SEARCH * width, 41)
         il, ir, weight = _edge_pairs(offsets, width)
+        skin = grid(-1.25 * width, 1.25 * width, 51) if TRACK_IN_SKIN else np.zeros(0)
         pts = np.empty((n_steps + 1, 2))
         state = np.zeros(5)
         count = kernel(
@@ -1146,6 +1158,10 @@ def track_axes(
             ir,
             weight,
             GUIDE_REACH * width,
+            skin,
+            SKIN_LEVEL,
+            SKIN_MARGIN * width,
+            SKIN_GROUND,
             pts,
             state,
         )

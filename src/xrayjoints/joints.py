@@ -750,21 +750,14 @@ def skin_edges(v: np.ndarray, offs: np.ndarray) -> tuple[float | None, float | N
     >>> [round(e, 1) for e in skin_edges(v, offs)]
     [-7.4, 13.4]
     """
-    mid = len(v) // 2
-    step = float(offs[1] - offs[0])
-    out: list[float | None] = []
-    for sign, side in ((-1.0, v[mid::-1]), (1.0, v[mid:])):
-        g = int(np.argmin(side))
-        top = float(side[: g + 1].max())
-        level = float(side[g]) + SKIN_LEVEL * (top - float(side[g]))
-        above = np.flatnonzero(side[: g + 1] > level)
-        if g == 0 or not len(above):
-            out.append(None)
-            continue
-        k = int(above[-1])  # the outermost sample above the level, then interpolated
-        f = (side[k] - level) / max(float(side[k] - side[k + 1]), 1e-12)
-        out.append(float(offs[mid] + sign * (k + f) * step))
-    return out[0], out[1]
+    from . import _compiled  # (compiled: the axis tracker finds the skin at each of its steps)
+
+    v = np.ascontiguousarray(v, dtype=float)
+    o = np.ascontiguousarray(offs, dtype=float)
+    if not o.flags.writeable:  # (a cached grid: one signature of the compiled loop, not two)
+        o = o.copy()
+    left, right = (_compiled.skin_edge(v, o, sign, SKIN_LEVEL) for sign in (-1.0, 1.0))
+    return (None if math.isnan(left) else left), (None if math.isnan(right) else right)
 
 
 def _centres_across(

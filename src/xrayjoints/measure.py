@@ -551,6 +551,7 @@ _DOUBT = {
     "implausible-ratio": 1.0,
     "uncertain-identity": 1.0,
     "finger-cut": 1.0,
+    "length-from-hand": 0.5,
 }
 
 
