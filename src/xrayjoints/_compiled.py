@@ -135,6 +135,33 @@ def _skin_side(v, offs, sign, share):
 
 
 @_jit
+def _across(img, qr, qc, nr, nc, dr, dc, step, offs, out):
+    """Three parallel profiles across the track at (`qr`, `qc`), summed into `out`.
+
+    They lie a step apart along the track, sampled at `offs` along the normal (`nr`, `nc`).
+    """
+    for j in range(offs.shape[0]):
+        ra, ca = qr + offs[j] * nr, qc + offs[j] * nc
+        v = sample_f32(img, ra - step * dr, ca - step * dc) + sample_f32(img, ra, ca)
+        out[j] = v + sample_f32(img, ra + step * dr, ca + step * dc)
+
+
+@_jit
+def _skin_counts(edge, low, top, ground, reach, r, c, h, w):
+    """Whether one side's skin edge bounds the bone's search (see :func:`run_track`).
+
+    It does where the side has one, its darkest (`low`) is the ground (within `reach` of the
+    way from `ground` up to `top`) and its profile's end (`r`, `c`) lies inside the h x w image.
+    """
+    return (
+        not math.isnan(edge)
+        and low <= ground + reach * (top - ground)
+        and 0 <= r <= h - 1
+        and 0 <= c <= w - 1
+    )
+
+
+@_jit
 def sample_f32(img, r, c):
     """One bilinear sample in float32, the border replicated (the tracker's)."""
     # bilinear, the border replicated, in float32 (as OpenCV 5's remap; the tests compare
@@ -215,18 +242,12 @@ def run_track(
             else:
                 off = (qr - guide[g_at, 0]) * nr + (qc - guide[g_at, 1]) * nc
         # three parallel profiles across the axis, a step apart along it, summed
-        for j in range(n_off):
-            ra, ca = qr + offs[j] * nr, qc + offs[j] * nc
-            v = sample_f32(img, ra - step * dr, ca - step * dc) + sample_f32(img, ra, ca)
-            prof[j] = v + sample_f32(img, ra + step * dr, ca + step * dc)
+        _across(img, qr, qc, nr, nc, dr, dc, step, offs, prof)
         lo, hi = -np.inf, np.inf
         if n_skin and guided:
             # the skin's edges: where the track runs to one side of the bone, the step from the
             # ground to soft tissue, sharper than a child's cortex, would pass for the bone's
-            for j in range(n_skin):
-                ra, ca = qr + skin[j] * nr, qc + skin[j] * nc
-                v = sample_f32(img, ra - step * dr, ca - step * dc) + sample_f32(img, ra, ca)
-                wide[j] = v + sample_f32(img, ra + step * dr, ca + step * dc)
+            _across(img, qr, qc, nr, nc, dr, dc, step, skin, wide)
             left, low_l, top_l = _skin_side(wide, skin, -1.0, share)
             right, low_r, top_r = _skin_side(wide, skin, 1.0, share)
             # a skin's edge has the ground beside it: a side whose darkest is far brighter
@@ -234,21 +255,10 @@ def run_track(
             # digits); and a side whose profile leaves the image has no skin of its own there:
             # its "ground" is the image's edge, replicated
             ground = min(low_l, low_r)
-            rl, cl = qr + skin[0] * nr, qc + skin[0] * nc
-            rr, cr = qr + skin[n_skin - 1] * nr, qc + skin[n_skin - 1] * nc
-            if (
-                not math.isnan(left)
-                and low_l <= ground + reach * (top_l - ground)
-                and 0 <= rl <= h - 1
-                and 0 <= cl <= w - 1
-            ):
+            a, b = skin[0], skin[n_skin - 1]
+            if _skin_counts(left, low_l, top_l, ground, reach, qr + a * nr, qc + a * nc, h, w):
                 lo = left + margin
-            if (
-                not math.isnan(right)
-                and low_r <= ground + reach * (top_r - ground)
-                and 0 <= rr <= h - 1
-                and 0 <= cr <= w - 1
-            ):
+            if _skin_counts(right, low_r, top_r, ground, reach, qr + b * nr, qc + b * nc, h, w):
                 hi = right - margin
         # the bone's middle (joints.bone_centre), inside the skin
         shift = bone_centre_within(prof, offs, il, ir, wt, lo, hi)

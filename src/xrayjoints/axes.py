@@ -1058,7 +1058,8 @@ def track_axis(
         reaches, the track stays within :data:`GUIDE_REACH` widths of it. The
         bones lie in the middle of the digit, so a track that drifts further
         (a curved digit outrunning the track's direction, a neighbour's bone)
-        is pulled back.
+        is pulled back. Over the same stretch the bone's edges are looked for
+        inside the skin's (:data:`TRACK_IN_SKIN`).
 
     Returns
     -------
