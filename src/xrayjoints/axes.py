@@ -38,6 +38,7 @@ from .joints import (
     BONE_SEARCH,
     SKIN_LEVEL,
     SKIN_MARGIN,
+    SKIN_REACH,
     _edge_pairs,
     grid,
     sample_image,
@@ -1141,7 +1142,8 @@ def track_axes(
         )
         offsets = grid(-BONE_SEARCH * width, BONE_SEARCH * width, 41)
         il, ir, weight = _edge_pairs(offsets, width)
-        skin = grid(-1.25 * width, 1.25 * width, 51) if TRACK_IN_SKIN else np.zeros(0)
+        reach = SKIN_REACH * width
+        skin = grid(-reach, reach, 51) if TRACK_IN_SKIN else np.zeros(0)
         pts = np.empty((n_steps + 1, 2))
         state = np.zeros(5)
         count = kernel(

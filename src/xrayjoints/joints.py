@@ -722,13 +722,18 @@ SKIN_MARGIN = 0.05
 SKIN_BONE_SEARCH = 0.5
 
 
+#: A profile across a digit on which its skin's edges are found reaches this many digit widths
+#: each way (:func:`skin_grid`; the axis tracker's too).
+SKIN_REACH = 1.25
+
+
 def skin_grid(width: float) -> tuple[np.ndarray, float]:
     """Offsets of a profile across a digit for :func:`skin_edges`, and its smoothing.
 
     1.25 widths each way, about a sample a pixel; the smoothing (Gaussian sigma, in samples)
     is 0.02 widths.
     """
-    offs = grid(-1.25 * width, 1.25 * width, max(41, int(2.5 * width) | 1))
+    offs = grid(-SKIN_REACH * width, SKIN_REACH * width, max(41, int(2 * SKIN_REACH * width) | 1))
     return offs, max(0.5, 0.02 * width / float(offs[1] - offs[0]))
 
 
