@@ -2767,28 +2767,35 @@ def test_real_rsna_reaches_the_recorded_level(real_data):
 
 
 def _turn(
-    px: np.ndarray, angle: float, fill: float, margin: int = 0
+    px: np.ndarray, angle: float, fill: float | None, margin: int = 0
 ) -> tuple[np.ndarray, np.ndarray]:
-    """`px` turned by `angle` degrees (bilinear) on a canvas filled with `fill`, and the affine
-    map of its points (x, y). The canvas just holds the turned image, `margin` pixels wider
-    and taller."""
+    """`px` turned by `angle` degrees (bilinear) on a canvas filled with `fill` (None: the
+    film's edge pixels replicated outwards), and the affine map of its points (x, y). The
+    canvas just holds the turned image, `margin` pixels wider and taller."""
     h, w = px.shape
     rot = cv2.getRotationMatrix2D((w / 2, h / 2), angle, 1.0)
     c, s = abs(rot[0, 0]), abs(rot[0, 1])
     size = (int(h * s + w * c) + margin, int(h * c + w * s) + margin)
     rot[:, 2] += (size[0] / 2 - w / 2, size[1] / 2 - h / 2)
-    return cv2.warpAffine(px, rot, size, flags=cv2.INTER_LINEAR, borderValue=fill), rot
+    if fill is None:
+        turned = cv2.warpAffine(
+            px, rot, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+        )
+    else:
+        turned = cv2.warpAffine(px, rot, size, flags=cv2.INTER_LINEAR, borderValue=fill)
+    return turned, rot
 
 
-def _turned(real_data, name, key, angle):
-    """A real film turned by `angle` degrees on a canvas of its border's level, and its
-    manual points (CMC left out) turned with it, as scripts/bench_robustness.py does."""
+def _turned(real_data, name, key, angle, *, replicate=False):
+    """A real film turned by `angle` degrees on a canvas of its border's level (`replicate`:
+    its edge pixels replicated outwards), and its manual points (CMC left out) turned with it,
+    as scripts/bench_robustness.py does (``rotA``, ``rotArep``)."""
     from xrayjoints.io import load_radiograph
 
     base = real_data / name
     px = np.asarray(load_radiograph(base / "images" / key).pixels, np.float32)
     fill = float(np.median(np.r_[px[0], px[-1], px[:, 0], px[:, -1]]))
-    px, rot = _turn(px, angle, fill)
+    px, rot = _turn(px, angle, None if replicate else fill)
     manual = pd.read_csv(base / "landmarks.csv")
     manual = manual[(manual.image == key) & (manual.landmark != "CMC")]
     xy = manual[["x", "y"]].to_numpy(float) @ rot[:, :2].T + rot[:, 2]
@@ -2882,6 +2889,29 @@ def test_real_film_turned_60_degrees_two_against_two(real_data, monkeypatch, rul
         monkeypatch.setattr(M, "ODD_THUMB", np.inf)  # ... nor to choose again)
     m = measure(Radiograph(px, None, None, {}))
     assert (_share_within_3pct(m, manual, "1555.png") >= 0.55) == rule  # (11 of 19)
+
+
+@pytest.mark.parametrize("rule", [True, False])
+def test_real_film_turned_with_streaks_is_read_on_the_clearer_scale(real_data, rule):
+    """RSNA 1947 turned by -10 degrees with its edge pixels replicated outwards (as
+    scripts/bench_robustness.py's ``rot-10rep``). The linear reading took the streaks for
+    digits: the little was lost and the ring was 142-182 % off, four doubts, and a mean
+    landmark confidence of 0.40. The log reading had no doubt and 0.82, but its tips ended a
+    little less in the open, so it was not kept. A second reading this much surer
+    (:data:`xrayjoints.measure.SURER`) is now kept with fewer doubts (every finger within 8 %)."""
+    import xrayjoints.measure as M
+
+    px, manual = _turned(real_data, "rsna", "1947.png", -10, replicate=True)
+    with pytest.MonkeyPatch.context() as mp:
+        if not rule:
+            mp.setattr(M, "SURER", np.inf)
+        m = measure(Radiograph(px, None, None, {}))
+    err, _ = landmark_errors(m.landmarks_table("1947.png"), manual)
+    piv = manual.pivot_table(index="finger", columns="landmark", values=["x", "y"])
+    length = np.hypot(piv["x"]["MCP"] - piv["x"]["TUFT"], piv["y"]["MCP"] - piv["y"]["TUFT"])
+    worst = (100 * err.error_px / err.finger.map(length)).groupby(err.finger).max()
+    found = set(err.finger[err.error_px.notna()])
+    assert ({"ring", "little"} <= found and worst[["ring", "little"]].max() < 8) == rule
 
 
 @pytest.mark.parametrize("rule", [True, False])

@@ -453,10 +453,16 @@ def _measure_readings(
             again = None
         if again is not None:
             open_1, open_2 = _tips_in_the_open(result, pixels), _tips_in_the_open(again, pixels)
-            fewer = _doubts(again) < _doubts(result) and open_2 <= open_1 + 0.1
+            sure_1, sure_2 = _sureness(result), _sureness(again)
+            # (a reading whose joints are much clearer may end its tips less in the open: the
+            # first one's "digits" may then be a film's edge, or a finger's side)
+            surer = sure_2 > sure_1 + SURER
+            fewer = _doubts(again) < _doubts(result) and (open_2 <= open_1 + 0.1 or surer)
             clearer = faint and _doubts(again) == _doubts(result) and open_2 < open_1 - 0.05
-            # (nor when its "tufts" are darker than the ground: a positive read inverted)
-            if not (fewer or clearer) or open_2 < NONSENSE_OPEN:
+            # (nor when its "tufts" are darker than the ground: a positive read inverted; nor
+            # when its joints are much less clear: a marker or a finger's two sides taken for
+            # digits can leave no doubt)
+            if not (fewer or clearer) or open_2 < NONSENSE_OPEN or sure_2 < sure_1 - SURER:
                 again = None
         if again is not None:
             again.issues.insert(0, _FAINT)
@@ -519,6 +525,11 @@ def _or_its_negative(
 #: A reading whose tips are this much darker than the ground (relative to their tufts) is
 #: nonsense: its "tufts" are darker than the ground (see :func:`_tips_in_the_open`).
 NONSENSE_OPEN = -0.2
+#: A second reading whose landmarks' mean confidence (:func:`_sureness`) is this much lower
+#: than the first's is not kept, however few its doubts; one this much higher is kept with
+#: fewer doubts even when its tips end less in the open. Readings of the 23 real films (22
+#: copies each) and 160 phantoms: 0.08-0.12 give the same choices.
+SURER = 0.1
 #: A negative reading replaces a positive one with at least this many fewer doubts.
 NEGATIVE_MARGIN = 2.0
 #: An image whose grey levels' skewness is below minus this looks like a negative (every one
