@@ -1191,6 +1191,47 @@ class TestJoints:
         for name, at in zip(["DIP", "PIP", "MCP"], [180, 450, 730], strict=True):
             assert found.positions[name] == pytest.approx(at, abs=1.5)
 
+    @pytest.mark.parametrize("rule", [True, False])
+    def test_a_faint_joint_is_looked_for_among_fainter_dips(self, monkeypatch, rule):
+        """A middle finger in the usual proportions whose MCP joint space is a dip of about
+        twice the profile's noise (a faded film): among dips 2.5 times the noise deep there
+        are only two joints, and the digit got none. They are then looked for among dips
+        1.5 times the noise deep (:data:`xrayjoints.joints.FAINT_DIP_NOISE`), with a
+        ``faint-joints`` warning: 7 of 8 noisy copies find the MCP within 2 px (the eighth a
+        noise dip 150 px on, with an ``implausible-ratio`` warning too; one copy's dip is
+        deep enough for the usual floor)."""
+        import xrayjoints.joints as J
+
+        if not rule:
+            monkeypatch.setattr(J, "FAINT_DIP_NOISE", J.DIP_NOISE)
+        (r1, _), (r2, _) = J._REL_PRIOR["middle"]
+        total = J._J_OVER_WIDTH["middle"] * 100.0
+        dip = 60 + (1 - r1 - r2) * total
+        joints = [dip, dip + r2 * total, dip + (r2 + r1) * total]  # DIP, PIP, MCP
+        n = int(joints[-1]) + 200
+        found, faint = [], 0
+        for seed in range(8):
+            s = np.arange(n, dtype=float)
+            v = np.full(n, 0.1)
+            v[60:] = 0.35
+            v[85:] = 0.6
+            v += np.where(s > 85, 0.0003 * (s - 85), 0)
+            for at, depth in zip(joints, (0.25, 0.25, 0.03), strict=True):
+                v -= depth * np.exp(-0.5 * ((s - at) / 2.0) ** 2)
+            v += np.random.default_rng(seed).normal(0, 0.01, n)
+            assert 0.03 < 2.5 * J.profile_noise(v)  # (the MCP's dip: below the usual floor)
+            prof = Profile(s, v, np.column_stack([s, np.zeros(n)]))
+            got = locate_landmarks(prof, "middle", 100.0, tip_index=70)
+            codes = [code for code, _ in got.warnings]
+            if "MCP" in got.positions:
+                found.append(abs(got.positions["MCP"] - joints[2]) < 2)
+                faint += "faint-joints" in codes
+            else:
+                assert "joints-not-found" in codes
+        # (one copy's dip is deep enough for the usual floor)
+        assert (len(found) == 8 and sum(found) >= 7 and faint == 7) == rule
+        assert rule or len(found) == 1
+
     @pytest.mark.parametrize("ramp", [0.0, 0.06])
     def test_a_ramp_of_the_ground_is_not_the_skin(self, ramp):
         """RSNA 1707's thumb: the ground darkens towards the film's edge beyond the tip.
@@ -2367,6 +2408,12 @@ class TestMeasure:
         m.issues += [Issue("warning", "finger-missing", f"the {f} was not found") for f in gone[1:]]
         flagged = [i.finger for i in _partial_reading(m)]
         assert flagged == ([] if lost < 3 else ["index", "middle"])
+        # a digit measured only among faint dips counts as lost, and is flagged too
+        m.issues.append(
+            Issue("warning", "faint-joints", "the index's joint spaces barely stand out")
+        )
+        flagged = [i.finger for i in _partial_reading(m)]
+        assert flagged == ["thumb", "index", "middle"][lost - 2 :]
 
     def test_two_fingers_that_touch_along_their_length_are_both_measured(self):
         """Realistic phantom 31038: index and middle touch along their whole length, one wide
@@ -2808,14 +2855,17 @@ def test_real_film_turned_30_degrees_read_in_part_is_flagged(real_data, monkeypa
     the others taken along the film's edge or for each other, grossly wrong (once the middle,
     155 % off, with no warning of its own; since the tracker looks for the bone inside the
     skin, the index and the little, 97 and 133 % off at the MCP). Each digit measured is
-    flagged as part of a partial reading."""
+    flagged as part of a partial reading. (Since fainter dips are looked at when the usual
+    ones give a digit no joints, the thumb has joints, 295 % off, with a ``faint-joints``
+    warning: a digit read only faintly counts as lost here.)"""
     import xrayjoints.measure as M
 
     monkeypatch.setattr(M, "film_tilt", lambda pixels: None)
     px, manual = _turned(real_data, "dha", "5245.png", 30)
     m = measure(Radiograph(px, None, None, {}))
     lost = {i.finger for i in m.issues if i.code in ("finger-missing", "joints-not-found")}
-    assert len(lost) >= 3
+    faint = {i.finger for i in m.issues if i.code == "faint-joints"}
+    assert len(lost | faint) >= 3 and len(lost) >= 2
     flagged = {i.finger for i in m.issues if i.code == "partial-reading"}
     measured = {lm.finger for lm in m.landmarks} - lost
     assert flagged == measured and flagged
@@ -2960,6 +3010,35 @@ def test_real_thumb_mcp_stays_in_its_joint_space(real_data, monkeypatch, rule):
     manual = manual.query("image == '1886.png' and finger == 'thumb' and landmark == 'MCP'")
     off = float(np.hypot(*(mcp - manual[["x", "y"]].to_numpy()[0])))
     assert (off < 20.0) == rule  # (10.6 px; 40 px without)
+
+
+@pytest.mark.parametrize("rule", [True, False])
+def test_real_faded_film_keeps_its_faint_joints(real_data, monkeypatch, rule):
+    """DHA 3231 with its grey range compressed to a quarter and noise added (as
+    scripts/bench_robustness.py's ``lowcontrast``): the little finger's MCP joint space no
+    longer stood 2.5 times the profile's noise out of it, the dips left gave impossible
+    proportions, and the little went unmeasured (in both readings). Fainter dips are now
+    looked at when the usual ones give a digit no joints: every point of the little within
+    3 % of its length, with a ``faint-joints`` warning."""
+    import xrayjoints.joints as J
+    from xrayjoints.io import load_radiograph
+
+    if not rule:
+        monkeypatch.setattr(J, "FAINT_DIP_NOISE", J.DIP_NOISE)
+    px = np.asarray(load_radiograph(real_data / "dha" / "images" / "3231.png").pixels)
+    noise = np.random.default_rng(0).normal(0, 0.01, px.shape).astype(np.float32)
+    m = measure(Radiograph(0.35 + 0.25 * px + noise, None, None, {}))
+    got = m.landmarks_table("3231.png").query("finger == 'little'").set_index("landmark")
+    manual = pd.read_csv(real_data / "dha" / "landmarks.csv")
+    manual = manual.query("image == '3231.png' and finger == 'little' and landmark != 'CMC'")
+    manual = manual.set_index("landmark")
+    length = np.hypot(*(manual.loc["TUFT", ["x", "y"]] - manual.loc["MCP", ["x", "y"]]))
+    if not rule:
+        assert "MCP" not in got.index
+        return
+    off = np.hypot(got.x.reindex(manual.index) - manual.x, got.y.reindex(manual.index) - manual.y)
+    assert (off / length).max() < 0.03
+    assert any(i.code == "faint-joints" and "little" in i.message for i in m.issues)
 
 
 @pytest.mark.parametrize("rule", [True, False])

@@ -422,51 +422,69 @@ def locate_landmarks(
     dips = ndi.grey_closing(v, size=2 * win + 1) - v
     lo = int(np.searchsorted(s, s_tuft + 0.25 * width))
     idx = np.arange(max(lo, 1), n - 1)
-    depth = dips[idx]
-    peaks = idx[(depth >= dips[idx - 1]) & (depth > dips[idx + 1]) & (depth > 2.5 * noise)]
-    peaks = peaks.tolist()
-    # keep the strongest within a neighbourhood of a tenth of a width
-    peaks.sort(key=lambda i: -dips[i])
-    chosen: list[int] = []
-    for i in peaks:
-        if all(abs(i - j) > px(0.07) for j in chosen):
-            chosen.append(i)
-    cand = sorted(chosen[:25])
     scale = max(contrast, 6 * noise)
-    strength = {i: float(dips[i] / scale) for i in cand}
     joints = JOINTS[finger][::-1]  # distal first: DIP, PIP, MCP (thumb IP, MCP)
-    if len(cand) < len(joints):
-        out.warnings.append(
-            ("joints-not-found", f"the {finger} shows {len(cand)} joint spaces, not {len(joints)}")
-        )
-        return out
     priors = _REL_PRIOR[finger]
     hint = None if mcp_distance is None else (s_tuft, float(mcp_distance))
-    best = _best_combination(cand, strength, s, s_tip, width, finger, hint, cut=cut)
-    if best is None:
-        out.warnings.append(("joints-not-found", f"no plausible joint spacing on the {finger}"))
-        return out
-    picked = list(best)
-    picked = _resolve_growth_plates(
-        picked, cand, strength, _breadth(dips, cand), s, width, finger, PAIR_NOISE * noise / scale
-    )
-    names = list(joints)
-    seg = np.diff([s_tip, *[s[i] for i in picked]])
-    if cut:
-        seg = _open_distal(seg[None, :], finger)[0]
-    rel = seg[::-1] / seg.sum()
-    z = [abs((rel[k] - mu) / sd) for k, (mu, sd) in enumerate(priors)]
-    if max(z) > IMPOSSIBLE_Z:
-        # no hand has such proportions: a joint space was not seen (an axis beside the
-        # bones, a faint joint), and reporting the others would put a wrong J into the stats
+
+    def choose(floor: float) -> tuple[list[int], dict[int, float], np.ndarray, list[float]] | str:
+        """The joints' dips from the dips deeper than `floor` times the noise, or why not."""
+        depth = dips[idx]
+        peaks = idx[(depth >= dips[idx - 1]) & (depth > dips[idx + 1]) & (depth > floor * noise)]
+        # keep the strongest within a neighbourhood of a tenth of a width
+        chosen: list[int] = []
+        for i in sorted(peaks.tolist(), key=lambda i: -dips[i]):
+            if all(abs(i - j) > px(0.07) for j in chosen):
+                chosen.append(i)
+        cand = sorted(chosen[:25])
+        strength = {i: float(dips[i] / scale) for i in cand}
+        if len(cand) < len(joints):
+            return f"the {finger} shows {len(cand)} joint spaces, not {len(joints)}"
+        best = _best_combination(cand, strength, s, s_tip, width, finger, hint, cut=cut)
+        if best is None:
+            return f"no plausible joint spacing on the {finger}"
+        picked = _resolve_growth_plates(
+            list(best),
+            cand,
+            strength,
+            _breadth(dips, cand),
+            s,
+            width,
+            finger,
+            PAIR_NOISE * noise / scale,
+        )
+        seg = np.diff([s_tip, *[s[i] for i in picked]])
+        if cut:
+            seg = _open_distal(seg[None, :], finger)[0]
+        rel = seg[::-1] / seg.sum()
+        z = [abs((rel[k] - mu) / sd) for k, (mu, sd) in enumerate(priors)]
+        if max(z) > IMPOSSIBLE_Z:
+            # no hand has such proportions: a joint space was not seen (an axis beside the
+            # bones, a faint joint), and reporting the others would put a wrong J into the stats
+            return (
+                f"the {finger}'s joint spaces give impossible relative lengths "
+                f"({', '.join(f'{r:.2f}' for r in rel)}); its joints are not reported"
+            )
+        return picked, strength, rel, z
+
+    chosen = choose(DIP_NOISE)
+    if isinstance(chosen, str):
+        # a faint film's joint space may stand out of the noise less than the others do: look
+        # again among fainter dips, and say so when that gives the digit its joints
+        again = choose(FAINT_DIP_NOISE)
+        if isinstance(again, str):
+            out.warnings.append(("joints-not-found", chosen))
+            return out
+        chosen = again
         out.warnings.append(
             (
-                "joints-not-found",
-                f"the {finger}'s joint spaces give impossible relative lengths "
-                f"({', '.join(f'{r:.2f}' for r in rel)}); its joints are not reported",
+                "faint-joints",
+                f"the {finger}'s joint spaces barely stand out of the noise (found among dips "
+                f"{FAINT_DIP_NOISE:g} times the noise deep); check the overlay",
             )
         )
-        return out
+    picked, strength, rel, z = chosen
+    names = list(joints)
     if max(z) > 2.5:
         out.warnings.append(
             (
@@ -577,6 +595,11 @@ def _combinations(n: int, k: int) -> np.ndarray:
 #: for it (on the 23 real films every finger is within 8 % of it).
 HAND_LENGTH_SD = 0.05
 
+#: A joint space's dip is a candidate when it is this many times the profile's noise deep ...
+DIP_NOISE = 2.5
+#: ... or, when the dips that deep give the digit no joints (too few, or impossible proportions),
+#: this many times (with a ``faint-joints`` warning).
+FAINT_DIP_NOISE = 1.5
 #: A relative length this many prior SDs from the paper's mean is impossible, not doubtful:
 #: the digit's joints are then not reported.
 IMPOSSIBLE_Z = 6.0

@@ -372,8 +372,9 @@ PARTIAL_FAILED = 3
 def _partial_reading(m: Measurement) -> list[Issue]:
     """A ``partial-reading`` warning for each digit measured in a reading that lost most others.
 
-    Where :data:`PARTIAL_FAILED` of the five digits were not found or gave no
-    joints, the image was mostly not read as a hand (a band of film taken for
+    Where :data:`PARTIAL_FAILED` of the five digits were not found, gave no
+    joints, or gave them only among dips that barely stand out of the noise
+    (``faint-joints``), the image was mostly not read as a hand (a band of film taken for
     the digits, a hand turned far, a faded film), and nothing checks the
     remaining ones: neither their identity (they are named by their place
     among the digits found) nor their lengths against the hand's. On 17
@@ -381,18 +382,18 @@ def _partial_reading(m: Measurement) -> list[Issue]:
     this flagged 6 fingers, 4 of them more than 15 % off, 3 of those with no other
     warning (DHA 5245 turned 30 and 60 degrees); those copies now read right.
     """
-    failed = {
-        i.finger for i in m.issues if i.code in ("finger-missing", "joints-not-found") and i.finger
-    }
-    if len(failed) < PARTIAL_FAILED:
+    lost = {"finger-missing", "joints-not-found"}
+    failed = {i.finger for i in m.issues if i.code in lost and i.finger}
+    faint = {i.finger for i in m.issues if i.code == "faint-joints" and i.finger} - failed
+    if len(failed | faint) < PARTIAL_FAILED:
         return []
     measured = [f for f in FINGERS if f not in failed and any(lm.finger == f for lm in m.landmarks)]
     return [
         Issue(
             "warning",
             "partial-reading",
-            f"the {f} was measured where {len(failed)} of the hand's five digits were not: "
-            "which digit it is, and its lengths, are unconfirmed",
+            f"the {f} was measured where {len(failed | faint)} of the hand's five digits were "
+            "not, or only faintly: which digit it is, and its lengths, are unconfirmed",
         )
         for f in measured
     ]
@@ -558,6 +559,7 @@ _FAINT = Issue(
 _DOUBT = {
     "finger-missing": 2.0,
     "joints-not-found": 2.0,
+    "faint-joints": 1.0,
     "landmark-missing": 1.0,
     "implausible-ratio": 1.0,
     "uncertain-identity": 1.0,
