@@ -2969,10 +2969,13 @@ def test_real_thumb_tuft_shifted_half_a_pixel_stays_on_the_bone(real_data, monke
     """RSNA 1932 shifted by half a pixel (as scripts/bench_robustness.py's ``shift``): the
     thumb's tuft re-aimed on its distal phalanx's line took the skin's edge (level with the TIP,
     9 px beside it), 19 px distal of where the film as stored has it (thumb 5.0 % -> 12.3 %
-    off). The search now stops 0.08 widths inside the skin."""
+    off). The search now stops 0.08 widths inside the skin. (Since the thumb's TUFT is moved
+    across onto the axis tracked from its IP, the re-aim finds the bone's end with or without
+    the limit: the rule is checked where it was needed, without that move.)"""
     import xrayjoints.measure as M
     from xrayjoints.io import load_radiograph
 
+    monkeypatch.setattr(M, "THUMB_TUFT_FROM_IP", False)
     base = real_data / "rsna"
     px = np.asarray(load_radiograph(base / "images" / "1932.png").pixels, np.float32)
     shift = np.float32([[1, 0, 0.5], [0, 1, 0.5]])
@@ -3010,6 +3013,35 @@ def test_real_thumb_mcp_stays_in_its_joint_space(real_data, monkeypatch, rule):
     manual = manual.query("image == '1886.png' and finger == 'thumb' and landmark == 'MCP'")
     off = float(np.hypot(*(mcp - manual[["x", "y"]].to_numpy()[0])))
     assert (off < 20.0) == rule  # (10.6 px; 40 px without)
+
+
+@pytest.mark.parametrize("rule", [True, False])
+def test_real_thumb_tufts_lie_on_the_distal_phalanx(real_data, monkeypatch, rule):
+    """The thumb's axis is tracked from beyond its tip, from the lopsided pulp's middle, and at
+    the TUFT it still ran along the distal phalanx's side: on the five DHA films the thumbs'
+    TUFTs lay 2.6 % of the length to one side of the annotated ones, on average, every one
+    the same way. Moved across onto the axis tracked from the IP, on the bone: 1.75 %, with
+    no bias left to speak of (-0.4 %)."""
+    import xrayjoints.measure as M
+    from xrayjoints.io import load_radiograph
+
+    if not rule:
+        monkeypatch.setattr(M, "THUMB_TUFT_FROM_IP", False)
+    base = real_data / "dha"
+    manual = pd.read_csv(base / "landmarks.csv").query("finger == 'thumb'")
+    across = []
+    for key, man in manual.groupby("image"):
+        man = man.set_index("landmark")[["x", "y"]].astype(float)
+        got = measure(load_radiograph(base / "images" / key)).landmarks_table(key)
+        got = got.query("finger == 'thumb'").set_index("landmark")
+        axis = man.loc["TUFT"].to_numpy() - man.loc["MCP"].to_numpy()
+        length = float(np.hypot(*axis))
+        normal = np.array([-axis[1], axis[0]]) / length
+        off = got.loc["TUFT", ["x", "y"]].to_numpy(float) - man.loc["TUFT"].to_numpy()
+        across.append(100 * float(off @ normal) / length)
+    signed, spread = float(np.mean(across)), float(np.mean(np.abs(across)))
+    assert (spread < 2.0 and abs(signed) < 1.0) == rule
+    assert rule or signed < -2.0  # (2.6 % to one side without)
 
 
 @pytest.mark.parametrize("rule", [True, False])

@@ -1093,6 +1093,10 @@ def _measure_digit(
             # leave the distal phalanx through the side)
             distal = next((lm for lm in landmarks if lm.name == "IP"), None)
             tip = found.positions.get("TIP")  # (the skin's point on the axis)
+            if finger == "thumb" and distal is not None and THUMB_TUFT_FROM_IP:
+                r, col = _across_from_the_joint(
+                    pixels, np.array([distal.y, distal.x]), np.array([r, col]), width
+                )
             if finger == "thumb" and distal is not None:
                 aimed = tuft_on_bone_line(
                     pixels,
@@ -1118,6 +1122,44 @@ def _measure_digit(
         profile,
         found.positions,
     )
+
+
+#: A thumb's TUFT is moved across onto the axis tracked from its IP
+#: (:func:`_across_from_the_joint`).
+THUMB_TUFT_FROM_IP = True
+
+
+def _across_from_the_joint(
+    pixels: np.ndarray, joint: np.ndarray, tuft: np.ndarray, width: float
+) -> np.ndarray:
+    """`tuft` (row, col) moved across onto the bone's axis tracked from `joint` towards it.
+
+    The digit's axis is tracked from beyond the fingertip, where it starts in the pulp's
+    middle, and it takes a while to reach the bone's: on a thumb, seen obliquely, the pulp is
+    lopsided, and at the TUFT the axis still runs along the distal phalanx's side (on the 23
+    real films the thumbs' TUFTs lay 2.6 % (DHA) and 1.3 % (RSNA) of the finger's length to
+    one side of the annotated ones, on average). Tracked from the distal joint, on the bone,
+    towards the TUFT, the axis follows the phalanx's middle to its end; the TUFT keeps its
+    place along the joint-to-TUFT line and takes that axis' place across it. Unchanged when
+    the TUFT lies within half a width of the joint or the track turns back.
+    """
+    span = tuft - joint
+    reach = float(np.hypot(*span))
+    if reach <= 0.5 * width:
+        return tuft
+    t = span / reach
+    ((pts, _),) = track_axes(
+        pixels,
+        [TrackStart(joint, t, width, length=1.3 * reach)],
+        distal_margin=0.0,
+        step_widths=0.04,
+    )
+    along = (pts - joint) @ t
+    if along.max() < reach or np.any(np.diff(along) <= 0):
+        return tuft
+    normal = np.array([-t[1], t[0]])
+    off = float(np.interp(reach, along, (pts - joint) @ normal))
+    return tuft + off * normal
 
 
 def _cmc_start(
