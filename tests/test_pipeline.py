@@ -2389,6 +2389,41 @@ class TestMeasure:
         ]
         assert flagged == ([] if finger == "thumb" else [finger])
 
+    @pytest.mark.parametrize("turn", [0.0, 20.0, 40.0])
+    def test_a_distal_segment_off_the_digits_line_is_flagged(self, turn):
+        """A TUFT that turns the distal segment more than OFF_LINE_DEG off the middle
+        phalanx's line (a lead marker at the fingertip taken for it) gets a ``tip-off-line``
+        warning; a finger's usual small bend does not. The thumb's line is MCP->IP."""
+        from xrayjoints.measure import OFF_LINE_DEG, Landmark, _off_line
+
+        a = math.radians(turn)
+        marks = []
+        for f, x0 in (("index", 0.0), ("thumb", 200.0)):
+            names = ("MCP", "IP") if f == "thumb" else ("MCP", "PIP", "DIP")
+            for k, name in enumerate(names):
+                marks.append(Landmark(f, name, x0, 300.0 - 100.0 * k, 1.0))
+            y = 300.0 - 100.0 * (len(names) - 1)
+            marks.append(Landmark(f, "TUFT", x0 + 60 * math.sin(a), y - 60 * math.cos(a), 1.0))
+        flagged = {i.finger for i in _off_line(marks) if i.code == "tip-off-line"}
+        assert flagged == ({"index", "thumb"} if turn > OFF_LINE_DEG else set())
+
+    def test_a_marker_at_a_fingertip_taken_for_it_is_flagged(self):
+        """Realistic phantom 13037: a lead marker lies at the ring finger's tip, and its TIP
+        and TUFT were put on the marker, 15.8 mm off, its joints right: no warning said so.
+        The distal segment turns 35 degrees off the middle phalanx's line."""
+        from xrayjoints.synth import make_phantom
+
+        p = make_phantom(13037, preset="realistic")
+        m = measure(Radiograph(p.pixels, None, None, {}))
+        truth = p.landmarks.set_index(["finger", "landmark"])
+        got = m.landmarks_table("p").set_index(["finger", "landmark"])
+        off = np.hypot(
+            *(got.loc[("ring", "TUFT"), ["x", "y"]] - truth.loc[("ring", "TUFT"), ["x", "y"]])
+        )
+        assert off * p.spacing_mm > 6.0  # (the premise: that TUFT is grossly wrong)
+        flagged = {i.finger for i in m.issues if i.code == "tip-off-line"}
+        assert flagged == {"ring"}
+
     @pytest.mark.parametrize("lost", [2, 3])
     def test_digits_measured_where_most_were_lost_are_flagged(self, measured, lost):
         """Where three of the five digits are missing or without joints, each digit still

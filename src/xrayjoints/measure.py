@@ -822,7 +822,7 @@ def _measure_once(
         if cmc is not None:
             marks[finger].append(cmc)
     result.landmarks = [lm for finger in marks for lm in marks[finger]]
-    result.issues += _odd_lengths(result.landmarks)
+    result.issues += _odd_lengths(result.landmarks) + _off_line(result.landmarks)
     return result
 
 
@@ -958,6 +958,46 @@ def _odd_lengths(landmarks: list[Landmark]) -> list[Issue]:
         )
         for f, ratio in odd.items()
     ]
+
+
+#: A distal segment (DIP->TUFT; the thumb's IP->TUFT) that turns this many degrees off the line of
+#: the bone before it (PIP->DIP; MCP->IP) gets a ``tip-off-line`` warning. Measured right, the 23
+#: real films' digits turn by 21 degrees at most (a child's little finger, whose short middle
+#: phalanx gives a rough line), 1276 phantom digits by 21 at most; a lead marker at a fingertip
+#: taken for its tip, 27-35.
+OFF_LINE_DEG = 30.0
+
+
+def _off_line(landmarks: list[Landmark]) -> list[Issue]:
+    """A ``tip-off-line`` warning for each digit whose distal segment turns off its line.
+
+    The angle between the segment before the last joint (PIP->DIP, the thumb's MCP->IP)
+    and the last one (to TUFT) is over :data:`OFF_LINE_DEG`: the TUFT is likely not on the
+    digit (a lead marker or a neighbour at the fingertip, taken for it). The warning marks
+    the digit for a look at the overlay; it does not count as a doubt of the reading
+    (:func:`_doubts`).
+    """
+    at = {(lm.finger, lm.name): np.array([lm.x, lm.y]) for lm in landmarks}
+    out = []
+    for finger in FINGERS:
+        a, b = ("MCP", "IP") if finger == "thumb" else ("PIP", "DIP")
+        if not all((finger, n) in at for n in (a, b, "TUFT")):
+            continue
+        u, v = at[finger, b] - at[finger, a], at[finger, "TUFT"] - at[finger, b]
+        norm = float(np.hypot(*u) * np.hypot(*v))
+        if norm < 1e-9:
+            continue
+        turn = math.degrees(math.acos(float(np.clip(u @ v / norm, -1.0, 1.0))))
+        if turn > OFF_LINE_DEG:
+            out.append(
+                Issue(
+                    "warning",
+                    "tip-off-line",
+                    f"the {finger}'s distal segment turns {turn:.0f} degrees off its line "
+                    f"({b} to TUFT against {a} to {b}); check the overlay",
+                )
+            )
+    return out
 
 
 #: A profile whose sample-to-sample noise is more than this share of its range is noisy (as
