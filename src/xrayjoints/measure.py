@@ -22,6 +22,7 @@ from .axes import (
     DigitAxis,
     TipCandidate,
     TrackStart,
+    _angle_between,
     find_tips,
     identify_fingers,
     skin_width,
@@ -384,15 +385,15 @@ def _partial_reading(m: Measurement) -> list[Issue]:
     """
     lost = {"finger-missing", "joints-not-found"}
     failed = {i.finger for i in m.issues if i.code in lost and i.finger}
-    faint = {i.finger for i in m.issues if i.code == "faint-joints" and i.finger} - failed
-    if len(failed | faint) < PARTIAL_FAILED:
+    weak = failed | {i.finger for i in m.issues if i.code == "faint-joints" and i.finger}
+    if len(weak) < PARTIAL_FAILED:
         return []
     measured = [f for f in FINGERS if f not in failed and any(lm.finger == f for lm in m.landmarks)]
     return [
         Issue(
             "warning",
             "partial-reading",
-            f"the {f} was measured where {len(failed | faint)} of the hand's five digits were "
+            f"the {f} was measured where {len(weak)} of the hand's five digits were "
             "not, or only faintly: which digit it is, and its lengths, are unconfirmed",
         )
         for f in measured
@@ -984,10 +985,9 @@ def _off_line(landmarks: list[Landmark]) -> list[Issue]:
         if not all((finger, n) in at for n in (a, b, "TUFT")):
             continue
         u, v = at[finger, b] - at[finger, a], at[finger, "TUFT"] - at[finger, b]
-        norm = float(np.hypot(*u) * np.hypot(*v))
-        if norm < 1e-9:
+        if float(np.hypot(*u) * np.hypot(*v)) < 1e-9:
             continue
-        turn = math.degrees(math.acos(float(np.clip(u @ v / norm, -1.0, 1.0))))
+        turn = _angle_between(u, v)
         if turn > OFF_LINE_DEG:
             out.append(
                 Issue(
