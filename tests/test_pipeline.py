@@ -1331,6 +1331,35 @@ class TestJoints:
         found = locate_landmarks(prof, "middle", 100.0, tip_index=70)
         assert found.positions["PIP"] == pytest.approx(450, abs=1.5)
 
+    @pytest.mark.parametrize("physis", [True, False])
+    def test_a_wide_flat_joint_space_is_a_candidate(self, monkeypatch, physis):
+        """A child's MCP (RSNA 1675's little; the hard phantoms'): the joint space is a
+        flat-bottomed trough 0.24 widths wide, a thin physis 0.24 widths distal to it. The
+        narrow top-hat sees only the noise on the trough's floor; the wide one
+        (:data:`xrayjoints.joints.WIDE_WINDOW`) sees the trough, and the MCP is its middle.
+        Without the wide candidates the physis is taken for the MCP, or nothing is found."""
+        from scipy import ndimage as ndi
+
+        import xrayjoints.joints as J
+
+        def profile(seed: int) -> Profile:
+            dips = [(180, 2, 0.25), (450, 2, 0.25)] + ([(706, 1.2, 0.25)] if physis else [])
+            prof = self._shaped(dips)
+            s = prof.s
+            box = ndi.gaussian_filter1d(((s > 718) & (s < 742)).astype(float), 1.5)
+            noise = np.random.default_rng(seed).normal(0, 0.004, len(s))
+            return Profile(s, prof.values - 0.2 * box + noise, prof.points)
+
+        def mcps() -> list[float]:
+            found = [locate_landmarks(profile(k), "middle", 100.0, tip_index=70) for k in range(6)]
+            return [f.positions.get("MCP", np.nan) for f in found]
+
+        assert mcps() == pytest.approx([730.0] * 6, abs=1.5)
+        monkeypatch.setattr(J, "WIDE_SHARE", 0.0)  # (no trough is a floor: narrow dips only)
+        blind = np.array(mcps())
+        assert not (np.abs(blind - 730.0) < 10).any()
+        assert (np.abs(blind[np.isfinite(blind)] - 706.0) < 1.5).all() == physis
+
     @pytest.mark.parametrize("seed", [0, 1, 2])
     def test_a_partner_within_the_noise_does_not_move_a_joint(self, seed, monkeypatch):
         """A broad dip 0.24 widths proximal to the PIP, a quarter as strong but under four
@@ -2102,8 +2131,9 @@ class TestMeasure:
         assert _noise_share(gain * v + offset) == pytest.approx(_noise_share(v), rel=1e-6, abs=1e-9)
 
     def test_faded_films_are_profiled_over_a_wider_band(self, monkeypatch):
-        """DHA faded to a quarter of its grey range, with noise: joints drowned in the noise of
-        the narrow band (67 % within 3 %; 81 % over the wider band)."""
+        """Hard phantoms faded to a quarter of their grey range, with noise: joints drowned in
+        the noise of the narrow band (82 % within 2 mm; 86 % over the wider band. Before the
+        wide top-hat's candidates found their flat joint spaces: 67 and 81 %)."""
         import xrayjoints.measure as M
 
         def share(seed, rule):
@@ -2121,7 +2151,7 @@ class TestMeasure:
 
         wide = np.mean([share(s, True) for s in (111, 112, 115)])
         narrow = np.mean([share(s, False) for s in (111, 112, 115)])
-        assert wide >= narrow + 0.05
+        assert wide >= narrow + 0.03
 
     @pytest.mark.parametrize("gamma", [2.2, 2.6])
     def test_faint_soft_tissue_is_found_on_a_log_scale(self, gamma):
@@ -2519,15 +2549,23 @@ class TestMeasure:
 
         assert _beside_the_tips(hm, fingers) < SOFT_RIM * hm.threshold
 
-    def test_a_finger_the_hand_finds_too_short_is_measured_again(self):
-        """Unseen hard phantom 13034: the middle's MCP was taken in its proximal phalanx."""
+    @pytest.mark.parametrize("wide", [False, True])
+    def test_a_finger_the_hand_finds_too_short_is_measured_again(self, monkeypatch, wide):
+        """Unseen hard phantom 13034: among narrow dips only, the middle's MCP was taken in its
+        proximal phalanx (17.6 mm off); the hand's other fingers had it measured again. With
+        its flat joint spaces among the candidates (:data:`xrayjoints.joints.WIDE_SHARE`) it
+        is right the first time."""
+        import xrayjoints.joints as J
+
+        if not wide:
+            monkeypatch.setattr(J, "WIDE_SHARE", 0.0)
         ph = make_phantom(13034, preset="hard")
         m = measure(Radiograph(ph.pixels, ph.spacing_mm, None, {}))
         err, _ = _errors_mm(m, ph)
         middle = err[(err.finger == "middle") & err.landmark.isin(["MCP", "PIP", "DIP"])]
         assert len(middle) == 3 and middle.error_mm.max() < 2.0  # (was 17.6 mm at the MCP)
         codes = {(i.code, i.message.split("'")[0]) for i in m.issues}
-        assert ("length-from-hand", "the middle") in codes
+        assert (("length-from-hand", "the middle") in codes) != wide
         assert not any(i.code == "implausible-length" for i in m.issues)
 
     def test_negative_is_inverted(self, phantom):
@@ -2598,9 +2636,13 @@ class TestMeasure:
         """Hard phantom 9123: the mask of the ring and little holds their bones only (0.6 of
         their width), and with those widths the joint spacing prior pulls their joints
         together."""
+        import xrayjoints.joints as J
         import xrayjoints.measure as M
 
         ph = make_phantom(9123, preset="hard")
+        # (narrow dips only, as when this was found: with the flat troughs among the joints'
+        # candidates too, the mask's narrower widths cost one point in 24, not eight)
+        monkeypatch.setattr(J, "WIDE_SHARE", 0.0)
         if not rule:
             monkeypatch.setattr(M, "SKIN_WIDER", np.inf)
         m = measure(Radiograph(ph.pixels, ph.spacing_mm, None, {}))
@@ -2892,7 +2934,9 @@ def test_real_film_turned_30_degrees_read_in_part_is_flagged(real_data, monkeypa
     skin, the index and the little, 97 and 133 % off at the MCP). Each digit measured is
     flagged as part of a partial reading. (Since fainter dips are looked at when the usual
     ones give a digit no joints, the thumb has joints, 295 % off, with a ``faint-joints``
-    warning: a digit read only faintly counts as lost here.)"""
+    warning: a digit read only faintly counts as lost here. Since flat-bottomed troughs are
+    candidates too, only the ring is lost, and the index, the little and the thumb are read
+    faintly.)"""
     import xrayjoints.measure as M
 
     monkeypatch.setattr(M, "film_tilt", lambda pixels: None)
@@ -2900,7 +2944,7 @@ def test_real_film_turned_30_degrees_read_in_part_is_flagged(real_data, monkeypa
     m = measure(Radiograph(px, None, None, {}))
     lost = {i.finger for i in m.issues if i.code in ("finger-missing", "joints-not-found")}
     faint = {i.finger for i in m.issues if i.code == "faint-joints"}
-    assert len(lost | faint) >= 3 and len(lost) >= 2
+    assert len(lost | faint) >= 3 and lost
     flagged = {i.finger for i in m.issues if i.code == "partial-reading"}
     measured = {lm.finger for lm in m.landmarks} - lost
     assert flagged == measured and flagged
@@ -3228,3 +3272,26 @@ def test_real_bent_little_finger_is_tracked_on_its_bones(real_data, monkeypatch,
     length = np.hypot(*(manual.loc["TUFT", ["x", "y"]] - manual.loc["MCP", ["x", "y"]]))
     off = np.hypot(*(got.loc["MCP", ["x", "y"]] - manual.loc["MCP", ["x", "y"]])) / length
     assert (off < 0.03) == rule and (rule or off > 0.1)  # (0.5 %; 14.5 % without)
+
+
+@pytest.mark.parametrize("rule", [True, False])
+def test_real_child_wide_mcp_joint_spaces(real_data, monkeypatch, rule):
+    """RSNA 1675, a child: the MCP joint spaces of the middle and ring fingers are wide
+    cartilage gaps, flat-bottomed troughs on the axis's profile that the narrow top-hat barely
+    sees, and the MCPs were put on the proximal phalanges' physes, 4.0 and 5.4 % of the length
+    distal. With the wide top-hat's candidates (:data:`xrayjoints.joints.WIDE_WINDOW`) both are
+    within 2.5 %."""
+    import xrayjoints.joints as J
+    from xrayjoints.io import load_radiograph
+
+    if not rule:
+        monkeypatch.setattr(J, "WIDE_SHARE", 0.0)
+    m = measure(load_radiograph(real_data / "rsna" / "images" / "1675.png"))
+    got = m.landmarks_table("1675.png").set_index(["finger", "landmark"])
+    manual = pd.read_csv(real_data / "rsna" / "landmarks.csv").query("image == '1675.png'")
+    manual = manual.set_index(["finger", "landmark"])
+    for finger in ("middle", "ring"):
+        a, b = (manual.loc[(finger, k), ["x", "y"]].to_numpy(float) for k in ("MCP", "TUFT"))
+        mcp = got.loc[(finger, "MCP"), ["x", "y"]].to_numpy(float)
+        off = np.hypot(*(mcp - a)) / np.hypot(*(b - a))
+        assert (off < 0.025) == rule, (finger, off)

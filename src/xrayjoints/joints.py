@@ -420,6 +420,13 @@ def locate_landmarks(
     # --- joint-space candidates: narrow dips (black top-hat of the profile)
     win = px(0.07)  # narrow: a joint space is 1-2 mm, a broad trough is not a joint
     dips = ndi.grey_closing(v, size=2 * win + 1) - v
+    # ... but a child's joint space, or one crossed obliquely by the band, can be wider than
+    # that window: a flat-bottomed trough the narrow top-hat barely sees
+    apart = px(WIDE_WINDOW)
+    wide = ndi.grey_closing(v, size=2 * apart + 1) - v
+    # (a floor: the narrow top-hat's deepest dip within the wide window's reach is shallow)
+    narrow_near = ndi.maximum_filter1d(dips, size=2 * apart + 1, mode="nearest")
+    floor_of = narrow_near < WIDE_SHARE * wide
     lo = int(np.searchsorted(s, s_tuft + 0.25 * width))
     idx = np.arange(max(lo, 1), n - 1)
     scale = max(contrast, 6 * noise)
@@ -431,13 +438,20 @@ def locate_landmarks(
         """The joints' dips from the dips deeper than `floor` times the noise, or why not."""
         depth = dips[idx]
         peaks = idx[(depth >= dips[idx - 1]) & (depth > dips[idx + 1]) & (depth > floor * noise)]
-        # keep the strongest within a neighbourhood of a tenth of a width
+        wd = wide[idx]
+        flat = idx[
+            (wd >= wide[idx - 1]) & (wd > wide[idx + 1]) & (wd > floor * noise) & floor_of[idx]
+        ]
+        # each candidate's top-hat: a flat trough's depth is the wide one's
+        at = dict.fromkeys(peaks.tolist(), dips) | dict.fromkeys(flat.tolist(), wide)
+        # keep the strongest within a neighbourhood of 0.07 widths
         chosen: list[int] = []
-        for i in sorted(peaks.tolist(), key=lambda i: -dips[i]):
-            if all(abs(i - j) > px(0.07) for j in chosen):
+        for i in sorted(at, key=lambda i: -at[i][i]):
+            # (a flat floor has several maxima: one candidate per trough)
+            if all(abs(i - j) > (apart if at[i] is wide or at[j] is wide else win) for j in chosen):
                 chosen.append(i)
         cand = sorted(chosen[:25])
-        strength = {i: float(dips[i] / scale) for i in cand}
+        strength = {i: float(at[i][i] / scale) for i in cand}
         if len(cand) < len(joints):
             return f"the {finger} shows {len(cand)} joint spaces, not {len(joints)}"
         best = _best_combination(cand, strength, s, s_tip, width, finger, hint, cut=cut)
@@ -447,7 +461,7 @@ def locate_landmarks(
             list(best),
             cand,
             strength,
-            _breadth(dips, cand),
+            {i: _breadth(at[i], [i])[i] for i in cand},
             s,
             width,
             finger,
@@ -495,10 +509,14 @@ def locate_landmarks(
         )
     fit_conf = math.exp(-0.5 * (max(z) / 2.0) ** 2)
     for name, i in zip(names, picked, strict=True):
-        # refine on the raw minimum near the dip, then a parabola through it
+        # refine on the raw minimum near the dip, then a parabola through it; a flat floor's
+        # minimum is the noise's: there the middle between the trough's walls
         w0, w1 = max(0, i - px(0.04)), min(n - 1, i + px(0.04))
         k = w0 + int(np.argmin(v[w0 : w1 + 1]))
         out.positions[name] = _parabola_min(v, s, k)
+        if floor_of[i]:
+            a, b = _half_extent(wide, i)
+            out.positions[name] = 0.5 * float(s[a] + s[b])
         ev = 1 - math.exp(-strength[i] / 0.15)
         out.confidence[name] = float(np.clip(ev * (0.5 + 0.5 * fit_conf), 0.01, 1.0))
     return out
@@ -600,6 +618,13 @@ DIP_NOISE = 2.5
 #: ... or, when the dips that deep give the digit no joints (too few, or impossible proportions),
 #: this many times (with a ``faint-joints`` warning).
 FAINT_DIP_NOISE = 1.5
+#: Half the window (digit widths) of the wide top-hat that sees a flat-bottomed joint space: a
+#: child's cartilage, or a curved joint line crossed by the band, 0.2-0.3 widths wide, where the
+#: narrow top-hat (0.07) sees only the wiggles on its floor (hard phantoms, RSNA 1675's MCPs) ...
+WIDE_WINDOW = 0.13
+#: ... taken as a candidate only where the narrow top-hat's deepest dip within that window is
+#: less than this share of the wide one's depth: a trough with no narrow dip of its own.
+WIDE_SHARE = 0.3
 #: A relative length this many prior SDs from the paper's mean is impossible, not doubtful:
 #: the digit's joints are then not reported.
 IMPOSSIBLE_Z = 6.0
@@ -621,17 +646,23 @@ PAIR_REACH = 0.4
 PAIR_REACH_THUMB = 0.35
 
 
+def _half_extent(dips: np.ndarray, i: int) -> tuple[int, int]:
+    """First and last sample of the run about `i` where `dips` is deeper than half its depth."""
+    deep = dips > 0.5 * dips[i]
+    a = i
+    while a > 0 and deep[a - 1]:
+        a -= 1
+    b = i
+    while b < len(dips) - 1 and deep[b + 1]:
+        b += 1
+    return a, b
+
+
 def _breadth(dips: np.ndarray, cand: list[int]) -> dict[int, float]:
     """Width (in samples) of each candidate dip where it is deeper than half its depth."""
     out = {}
     for i in cand:
-        deep = dips > 0.5 * dips[i]
-        a = i
-        while a > 0 and deep[a - 1]:
-            a -= 1
-        b = i
-        while b < len(dips) - 1 and deep[b + 1]:
-            b += 1
+        a, b = _half_extent(dips, i)
         out[i] = float(b - a + 1)
     return out
 
