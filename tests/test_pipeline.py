@@ -2480,6 +2480,41 @@ class TestMeasure:
         flagged = [i.finger for i in _partial_reading(m)]
         assert flagged == ["thumb", "index", "middle"][lost - 2 :]
 
+    @pytest.mark.parametrize("doubted", [2, 3])
+    def test_digits_without_doubts_in_a_doubtful_hand_are_flagged(self, measured, doubted):
+        """Where three of the five digits have doubts of their own (here: chosen again with the
+        hand's length, implausibly long, a tip inside the hand), each other digit measured gets
+        a ``doubtful-hand`` warning; with two, none does. A digit already flagged as part of a
+        partial reading, or with a doubt of its own, gets none."""
+        from copy import deepcopy
+
+        from xrayjoints.measure import _doubtful_hand
+
+        assert _doubtful_hand(measured) == []
+        m = deepcopy(measured)
+        codes = ["length-from-hand", "implausible-length", "tip-in-tissue"][:doubted]
+        m.issues = [
+            Issue("warning", code, f"the {f}'s joints are doubtful")
+            for code, f in zip(codes, ["thumb", "ring", "little"], strict=False)
+        ]
+        m.issues.append(Issue("warning", "finger-cut", "the middle runs off the image"))
+        flagged = [i.finger for i in _doubtful_hand(m)]
+        assert flagged == ([] if doubted < 3 else ["index", "middle"])
+        m.issues.append(Issue("warning", "partial-reading", "the index was measured where"))
+        assert [i.finger for i in _doubtful_hand(m)] == ([] if doubted < 3 else ["middle"])
+
+    def test_a_finger_named_one_over_in_a_doubtful_hand_is_flagged(self):
+        """Hard phantom 16011: three digits with doubts of their own (the index and middle
+        chosen again with the hand's length, the little implausibly short with its tip inside
+        the hand). The ring, 22 mm off at its TUFT, had no warning; now it has one."""
+        ph = make_phantom(16011, preset="hard")
+        m = measure(Radiograph(ph.pixels, ph.spacing_mm, None, {}))
+        err, _ = _errors_mm(m, ph)
+        ring = err[(err.finger == "ring") & (err.landmark != "CMC")]
+        assert ring.error_mm.max() > 6.0  # (the premise: grossly wrong)
+        own = {i.code for i in m.issues if i.finger == "ring"}
+        assert own == {"doubtful-hand"}
+
     def test_two_fingers_that_touch_along_their_length_are_both_measured(self):
         """Realistic phantom 31038: index and middle touch along their whole length, one wide
         digit in the mask whose skeleton ends at the middle's tip. The index's tip is a bend of

@@ -289,7 +289,8 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
     end, as radiographs are, never is. A finger whose axis starts inside the
     hand gets a ``tip-in-tissue`` warning (:func:`_tips_in_tissue`), and each digit
     measured where three of the five were lost a ``partial-reading`` one
-    (:func:`_partial_reading`).
+    (:func:`_partial_reading`); where three digits have doubts of their own, the
+    others get a ``doubtful-hand`` one (:func:`_doubtful_hand`).
 
     Parameters
     ----------
@@ -315,6 +316,7 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
     result = _measure_readings(radiograph, pixels, params, skew)
     result.issues += _tips_in_tissue(result, pixels)
     result.issues += _partial_reading(result)
+    result.issues += _doubtful_hand(result)
     if meta:
         result = _mapped(result, to_image)
         result.meta.update(meta)
@@ -397,6 +399,52 @@ def _partial_reading(m: Measurement) -> list[Issue]:
             "not, or only faintly: which digit it is, and its lengths, are unconfirmed",
         )
         for f in measured
+    ]
+
+
+#: A hand where this many of its five digits carry a doubt of their own (:data:`_OWN_DOUBTS`) ...
+DOUBTFUL_DIGITS = 3
+#: ... the doubts a digit's own warnings raise about its joints, its length or its identity.
+_OWN_DOUBTS = frozenset(
+    {
+        "finger-missing",
+        "joints-not-found",
+        "faint-joints",
+        "landmark-missing",
+        "implausible-ratio",
+        "implausible-length",
+        "length-from-hand",
+        "tip-in-tissue",
+        "tip-off-line",
+    }
+)
+
+
+def _doubtful_hand(m: Measurement) -> list[Issue]:
+    """A ``doubtful-hand`` warning for each digit with no doubt of its own in a doubtful hand.
+
+    Where :data:`DOUBTFUL_DIGITS` of the five digits have doubts of their own
+    (lost, faint, implausible, chosen again, a tip inside the hand or off the
+    digit's line), the hand as a whole was likely misread, and the digits named
+    by their place among the others may carry the wrong names: hard phantoms
+    16011, 16012, 13017 and 45037 had a finger named one over, 12-25 mm off,
+    with no warning of its own (so had RSNA 1405 turned 30 degrees with its edges
+    replicated). Digits already flagged by :func:`_partial_reading` are left alone.
+    """
+    doubted = {i.finger for i in m.issues if i.code in _OWN_DOUBTS and i.finger}
+    if len(doubted) < DOUBTFUL_DIGITS:
+        return []
+    partial = {i.finger for i in m.issues if i.code == "partial-reading"}
+    measured = [f for f in FINGERS if any(lm.finger == f for lm in m.landmarks)]
+    return [
+        Issue(
+            "warning",
+            "doubtful-hand",
+            f"the {f} has no doubt of its own, but {len(doubted)} of the hand's five digits "
+            "do: which digit it is, and its lengths, are unconfirmed",
+        )
+        for f in measured
+        if f not in doubted and f not in partial
     ]
 
 
