@@ -461,7 +461,7 @@ def locate_landmarks(
             list(best),
             cand,
             strength,
-            {i: _breadth(at[i], [i])[i] for i in cand},
+            _breadth({i: at[i] for i in cand}),
             s,
             width,
             finger,
@@ -658,10 +658,13 @@ def _half_extent(dips: np.ndarray, i: int) -> tuple[int, int]:
     return a, b
 
 
-def _breadth(dips: np.ndarray, cand: list[int]) -> dict[int, float]:
-    """Width (in samples) of each candidate dip where it is deeper than half its depth."""
+def _breadth(tophats: dict[int, np.ndarray]) -> dict[int, float]:
+    """Width (in samples) of each candidate dip where it is deeper than half its depth.
+
+    `tophats` maps each candidate (a sample index) to the top-hat it was found on.
+    """
     out = {}
-    for i in cand:
+    for i, dips in tophats.items():
         a, b = _half_extent(dips, i)
         out[i] = float(b - a + 1)
     return out
