@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Collection
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -385,12 +386,11 @@ def _partial_reading(m: Measurement) -> list[Issue]:
     this flagged 6 fingers, 4 of them more than 15 % off, 3 of those with no other
     warning (DHA 5245 turned 30 and 60 degrees); those copies now read right.
     """
-    lost = {"finger-missing", "joints-not-found"}
-    failed = {i.finger for i in m.issues if i.code in lost and i.finger}
-    weak = failed | {i.finger for i in m.issues if i.code == "faint-joints" and i.finger}
+    failed = _digits_with(m, {"finger-missing", "joints-not-found"})
+    weak = failed | _digits_with(m, {"faint-joints"})
     if len(weak) < PARTIAL_FAILED:
         return []
-    measured = [f for f in FINGERS if f not in failed and any(lm.finger == f for lm in m.landmarks)]
+    measured = [f for f in _measured_digits(m) if f not in failed]
     return [
         Issue(
             "warning",
@@ -431,11 +431,10 @@ def _doubtful_hand(m: Measurement) -> list[Issue]:
     with no warning of its own (so had RSNA 1405 turned 30 degrees with its edges
     replicated). Digits already flagged by :func:`_partial_reading` are left alone.
     """
-    doubted = {i.finger for i in m.issues if i.code in _OWN_DOUBTS and i.finger}
+    doubted = _digits_with(m, _OWN_DOUBTS)
     if len(doubted) < DOUBTFUL_DIGITS:
         return []
-    partial = {i.finger for i in m.issues if i.code == "partial-reading"}
-    measured = [f for f in FINGERS if any(lm.finger == f for lm in m.landmarks)]
+    partial = _digits_with(m, {"partial-reading"})
     return [
         Issue(
             "warning",
@@ -443,9 +442,19 @@ def _doubtful_hand(m: Measurement) -> list[Issue]:
             f"the {f} has no doubt of its own, but {len(doubted)} of the hand's five digits "
             "do: which digit it is, and its lengths, are unconfirmed",
         )
-        for f in measured
+        for f in _measured_digits(m)
         if f not in doubted and f not in partial
     ]
+
+
+def _digits_with(m: Measurement, codes: Collection[str]) -> set[str]:
+    """The digits that issues of `m` with one of `codes` are about."""
+    return {i.finger for i in m.issues if i.code in codes and i.finger}
+
+
+def _measured_digits(m: Measurement) -> list[str]:
+    """The digits with a landmark in `m`, thumb first."""
+    return [f for f in FINGERS if any(lm.finger == f for lm in m.landmarks)]
 
 
 def _mapped(m: Measurement, affine: np.ndarray) -> Measurement:
