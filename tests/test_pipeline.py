@@ -2515,6 +2515,27 @@ class TestMeasure:
         own = {i.code for i in m.issues if i.finger == "ring"}
         assert own == {"doubtful-hand"}
 
+    @pytest.mark.parametrize(("seed", "finger"), [(13015, "ring"), (45016, "index")])
+    def test_a_tip_bent_towards_a_touching_neighbour_is_found_on_the_line(
+        self, monkeypatch, seed, finger
+    ):
+        """Realistic phantoms whose fingertips touch a neighbour's: the axis bends towards it
+        in its last millimetres, and the TIP lay on the side of the pulp, 6.2 and 5.0 mm off
+        (62 and 49 degrees off the distal phalanx' line). It is looked for again on that line
+        (:data:`xrayjoints.measure.TIP_TURN_DEG`): within 2 mm."""
+        import xrayjoints.measure as M
+
+        ph = make_phantom(seed, preset="realistic")
+
+        def tip_error() -> float:
+            m = measure(Radiograph(ph.pixels, ph.spacing_mm, None, {}))
+            err, _ = _errors_mm(m, ph)
+            return float(err[(err.finger == finger) & (err.landmark == "TIP")].error_mm.iloc[0])
+
+        assert tip_error() < 2.0
+        monkeypatch.setattr(M, "TIP_TURN_DEG", 180.0)
+        assert tip_error() > 4.5
+
     def test_two_fingers_that_touch_along_their_length_are_both_measured(self):
         """Realistic phantom 31038: index and middle touch along their whole length, one wide
         digit in the mask whose skeleton ends at the middle's tip. The index's tip is a bend of
@@ -3331,3 +3352,19 @@ def test_real_child_wide_mcp_joint_spaces(real_data, monkeypatch, rule):
         mcp = got.loc[(finger, "MCP"), ["x", "y"]].to_numpy(float)
         off = np.hypot(*(mcp - a)) / np.hypot(*(b - a))
         assert (off < 0.025) == rule, (finger, off)
+
+
+def test_real_fingers_tips_stay_on_their_axes(real_data, monkeypatch):
+    """On the 23 real films the fingers' TIPs lie at most 36 degrees off their distal phalanges'
+    lines: none is looked for again on that line (:data:`xrayjoints.measure.TIP_TURN_DEG`)."""
+    import xrayjoints.measure as M
+    from xrayjoints.io import load_radiograph
+
+    files = sorted((real_data / "dha" / "images").glob("*.png"))
+    files += sorted((real_data / "rsna" / "images").glob("*.png"))
+    rgs = [load_radiograph(f) for f in files]
+    tips = [measure(rg).landmarks_table("a").query("landmark == 'TIP'") for rg in rgs]
+    monkeypatch.setattr(M, "TIP_TURN_DEG", 180.0)
+    for rg, got in zip(rgs, tips, strict=True):
+        alone = measure(rg).landmarks_table("a").query("landmark == 'TIP'")
+        assert np.allclose(got[["x", "y"]].to_numpy(), alone[["x", "y"]].to_numpy())

@@ -1204,8 +1204,12 @@ def _measure_digit(
                 )
                 if aimed is not None:
                     r, col = aimed
-        else:
+        else:  # the TIP, where the axis leaves the skin; a finger's on its distal phalanx' line
             r, col = profile.point_at(at)
+            if finger != "thumb":
+                on_line = _tip_on_the_line(pixels, profile, at, landmarks, width)
+                if on_line is not None:
+                    r, col = on_line
         landmarks.append(Landmark(finger, name, float(col), float(r), float(c)))
     missing = [j for j in JOINTS[finger] if j not in found.positions]
     if missing and not any(code == "joints-not-found" for code, _ in found.warnings):
@@ -1219,6 +1223,51 @@ def _measure_digit(
         profile,
         found.positions,
     )
+
+
+#: A finger's TIP more than this many degrees off its distal phalanx' line (DIP->TUFT, on from
+#: the TUFT) is looked for again on that line (:func:`_tip_on_the_line`). On the 23 real films
+#: the fingers' TIPs lie at most 36 degrees off it (a child's little finger), on 160 phantoms the
+#: ones within 2 mm of the truth at most 31; the thumbs' lopsided pulps (up to 50 degrees on the
+#: films) are left alone.
+TIP_TURN_DEG = 40.0
+
+
+def _tip_on_the_line(
+    pixels: np.ndarray, profile: Profile, s_tip: float, landmarks: list[Landmark], width: float
+) -> np.ndarray | None:
+    """Where a finger's distal phalanx' line, on from the TUFT, leaves the skin, or None.
+
+    Two fingers whose pulps touch make one outline at their tips, and the axis tracked from
+    there can bend towards the neighbour in its last millimetres: its TIP then lies on the
+    side of the pulp (realistic phantoms 13015's ring and 45016's index, 6.2 and 5.0 mm off,
+    62 and 49 degrees off the distal phalanx' line). Past :data:`TIP_TURN_DEG`, the TIP is
+    where that line, from the TUFT, first falls half-way from the pulp's level to the
+    ground's (both taken on the axis' own profile, beyond and just inside its skin). None
+    when the TIP lies within that angle, or no such fall is found within 0.8 widths.
+    """
+    at = {lm.name: np.array([lm.y, lm.x]) for lm in landmarks}
+    if "DIP" not in at or "TUFT" not in at:
+        return None
+    dip, tuft = at["DIP"], at["TUFT"]
+    tip = np.asarray(profile.point_at(s_tip), float)
+    if _angle_between(tuft - dip, tip - tuft) <= TIP_TURN_DEG:
+        return None
+    u = (tuft - dip) / (float(np.hypot(*(tuft - dip))) + 1e-12)
+    s, v = profile.s, profile.values
+    ground = v[s < s_tip - 0.05 * width]
+    pulp = v[(s > s_tip + 0.05 * width) & (s < s_tip + 0.1 * width)]
+    if len(ground) < 3 or len(pulp) < 2:
+        return None
+    half = 0.5 * float(np.median(ground) + np.median(pulp))
+    step = float(s[1] - s[0])
+    ray = sample_profile(
+        pixels, np.array([tuft, tuft + 0.8 * width * u]), band=0.05 * width, step=step, lines=3
+    )
+    out = np.flatnonzero((ray.values < half) & (ray.s > 0.03 * width))
+    if not len(out):
+        return None
+    return np.asarray(ray.point_at(float(ray.s[out[0]])), float)
 
 
 #: A thumb's TUFT is moved across onto the axis tracked from its IP
