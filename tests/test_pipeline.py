@@ -2205,7 +2205,10 @@ class TestMeasure:
         # (the digits' widths across their skin make up for a part of the soft tissue lost)
         assert fixed > 0.8 > without
         monkeypatch.setattr(M, "SKIN_WIDER", np.inf)  # and the mask's widths only
-        assert without > 0.5 > share(measure(rg))
+        none = share(measure(rg))
+        # (28, 22 and 15 of 29 points; with both rules off 14 before the fingers' TUFTs were
+        # re-aimed on their bones' lines too)
+        assert without > 0.5 and without - none > 0.2
 
     def test_mottled_film_takes_its_threshold_from_the_soft_tissue(self, monkeypatch):
         """Film mottle lifts the image-wide threshold over the soft tissue; the pulp fixes it."""
@@ -3368,3 +3371,24 @@ def test_real_fingers_tips_stay_on_their_axes(real_data, monkeypatch):
     for rg, got in zip(rgs, tips, strict=True):
         alone = measure(rg).landmarks_table("a").query("landmark == 'TIP'")
         assert np.allclose(got[["x", "y"]].to_numpy(), alone[["x", "y"]].to_numpy())
+
+
+@pytest.mark.parametrize("reaim", [True, False])
+def test_real_finger_tuft_on_its_bone_line(real_data, monkeypatch, reaim):
+    """RSNA 1947's middle finger: its axis leaves the distal phalanx through the side, and
+    its TUFT was found on the bone's edge, 4.8 % of the length off. Re-aimed along the
+    phalanx's own line (:func:`xrayjoints.joints.tuft_on_bone_line`, once done for thumbs
+    only) it is within 1.5 %."""
+    import xrayjoints.measure as M
+    from xrayjoints.io import load_radiograph
+
+    if not reaim:
+        monkeypatch.setattr(M, "tuft_on_bone_line", lambda *a, **k: None)
+    m = measure(load_radiograph(real_data / "rsna" / "images" / "1947.png"))
+    got = m.landmarks_table("1947.png").set_index(["finger", "landmark"])
+    manual = pd.read_csv(real_data / "rsna" / "landmarks.csv").query("image == '1947.png'")
+    manual = manual.set_index(["finger", "landmark"])
+    a, b = (manual.loc[("middle", k), ["x", "y"]].to_numpy(float) for k in ("MCP", "TUFT"))
+    tuft = got.loc[("middle", "TUFT"), ["x", "y"]].to_numpy(float)
+    off = np.hypot(*(tuft - b)) / np.hypot(*(b - a))
+    assert (off < 0.015) if reaim else (off > 0.04)

@@ -974,11 +974,13 @@ def tuft_on_bone_line(
     tells. When it turns from the joint-to-tuft line by more than
     :data:`TUFT_REAIM_DEG` and is a clear line (:data:`TUFT_LINE_SCATTER`), the
     tuft is looked for again along it: the steepest fall of brightness near
-    the old tuft's station. (``measure`` does this for thumbs only: fingers
-    are seen face on, and on a small film their short distal phalanx's line
-    is too uncertain.) With the fingertip's point on the skin (`skin`, the
-    ``TIP``), the search stops :data:`TUFT_FROM_SKIN` widths short of it: the
-    skin's own edge, often the steeper fall, is not the bone's end.
+    the old tuft's station. (``measure`` does this for fingers too, whose
+    distal phalanx may be bent or their pulp touch a neighbour's: RSNA's TUFTs
+    within 3 % went from 75.6 to 76.7 %, and over its robustness copies the mean
+    share within 3 % rose by 0.3 points, DHA's unchanged.) With the
+    fingertip's point on the skin (`skin`, the ``TIP``), the search stops
+    :data:`TUFT_FROM_SKIN` widths short of it: the skin's own edge, often the
+    steeper fall, is not the bone's end.
 
     Returns
     -------

@@ -1186,15 +1186,16 @@ def _measure_digit(
             r, col = refine_along(pixels, centred, profile.tangent_at(at), width)
         elif name == "TUFT":  # the bone's tip, on the bone's own midline
             r, col = centre_on_bone(pixels, profile, at, width)
-            # (a thumb is seen obliquely in a PA view, its pulp lopsided: its axis can
-            # leave the distal phalanx through the side)
-            distal = next((lm for lm in landmarks if lm.name == "IP"), None)
+            # (a thumb is seen obliquely in a PA view, its pulp lopsided; a finger's distal
+            # phalanx may be bent, or its pulp touch a neighbour's: the axis can leave the
+            # distal phalanx through the side)
+            distal = next((lm for lm in landmarks if lm.name == JOINTS[finger][-1]), None)
             tip = found.positions.get("TIP")  # (the skin's point on the axis)
             if finger == "thumb" and distal is not None and THUMB_TUFT_FROM_IP:
                 r, col = _across_from_the_joint(
                     pixels, np.array([distal.y, distal.x]), np.array([r, col]), width
                 )
-            if finger == "thumb" and distal is not None:
+            if distal is not None:
                 aimed = tuft_on_bone_line(
                     pixels,
                     np.array([distal.y, distal.x]),
