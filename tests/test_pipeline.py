@@ -2944,9 +2944,10 @@ def test_real_rsna_reaches_the_recorded_level(real_data):
     pct = 100 * err.error_px / err.set_index(["image", "finger"]).index.map(length).to_numpy()
     n_manual = presence.in_manual.sum()
     assert len(err) / n_manual >= 0.98
-    assert (pct <= 3).sum() / n_manual >= 0.75  # (257 of 342; 256 before flat-bottomed troughs
-    # were joint candidates, 254 before the tracker looked for the bone inside the skin, 250
-    # before the joints were centred on the shafts' ends)
+    assert (pct <= 3).sum() / n_manual >= 0.754  # (258 of 342; 257 before the fingers' TUFTs
+    # were re-aimed on their bones' lines, 256 before flat-bottomed troughs were joint
+    # candidates, 254 before the tracker looked for the bone inside the skin, 250 before the
+    # joints were centred on the shafts' ends)
     assert pct.mean() <= 2.8  # (2.5: few gross errors; 3.3 with skin widths as wide as a neighbour)
 
 
