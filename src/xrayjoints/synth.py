@@ -515,9 +515,10 @@ def _quantise(img: np.ndarray, bits: int) -> np.ndarray:
 
 
 def write_image(
-    path: Path, img: np.ndarray, fmt: str, spacing_mm: float, side: str, uid_seed: int = 0
+    path: str | Path, img: np.ndarray, fmt: str, spacing_mm: float, side: str, uid_seed: int = 0
 ) -> Path:
     """Write a float 0..1 bone-bright image in `fmt`; return the path with its suffix."""
+    path = Path(path)
     if fmt == "png16":
         path = path.with_suffix(".png")
         cv2.imwrite(str(path), _quantise(img, 16))
