@@ -144,7 +144,6 @@ def test_hard_films_are_mottled(monkeypatch):
 def test_write_image_takes_a_string_path(tmp_path):
     """A path given as a string is written too, with the format's suffix."""
     from xrayjoints.io import load_radiograph
-    from xrayjoints.synth import write_image
 
     img = np.linspace(0, 1, 64 * 48, dtype=np.float32).reshape(64, 48)
     out = write_image(str(tmp_path / "a"), img, "png16", 0.1, "left")
