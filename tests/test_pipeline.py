@@ -1192,6 +1192,37 @@ class TestJoints:
             assert found.positions[name] == pytest.approx(at, abs=1.5)
 
     @pytest.mark.parametrize("rule", [True, False])
+    def test_a_marker_beyond_the_tip_is_not_the_ground(self, monkeypatch, rule):
+        """The axis starts on a lead marker beyond the fingertip (realistic phantom 45017's
+        ring): taken for the ground, it put the pulp below the ground's level, and the bone's
+        rise was taken for the skin. The ground is the dark stretch between the marker and the
+        skin (:data:`xrayjoints.joints.BRIGHT_BEYOND`): TIP and TUFT where they are."""
+        from scipy import ndimage as ndi
+
+        import xrayjoints.joints as J
+
+        if not rule:
+            monkeypatch.setattr(J, "BRIGHT_BEYOND", np.inf)
+        n = 900
+        s = np.arange(n, dtype=float)
+        v = np.full(n, 0.05)
+        v[:25] = 0.32  # the marker
+        v[60:] = 0.25  # skin at 60
+        v[85:] = 0.5  # tuft at 85
+        v += np.where(s > 85, 0.0003 * (s - 85), 0)
+        for d in (180, 450, 730):
+            v -= 0.2 * np.exp(-0.5 * ((s - d) / 2.0) ** 2)
+        v = ndi.gaussian_filter1d(v, 1.0) + np.random.default_rng(0).normal(0, 0.002, n)
+        found = locate_landmarks(
+            Profile(s, v, np.column_stack([s, np.zeros(n)])), "middle", 100.0, tip_index=70
+        )
+        if rule:
+            assert found.positions["TIP"] == pytest.approx(60, abs=2)
+            assert found.positions["TUFT"] == pytest.approx(85, abs=3)
+        else:
+            assert found.positions["TIP"] > 80
+
+    @pytest.mark.parametrize("rule", [True, False])
     def test_a_faint_joint_is_looked_for_among_fainter_dips(self, monkeypatch, rule):
         """A middle finger in the usual proportions whose MCP joint space is a dip of about
         twice the profile's noise (a faded film): among dips 2.5 times the noise deep there
@@ -2517,6 +2548,15 @@ class TestMeasure:
         assert ring.error_mm.max() > 6.0  # (the premise: grossly wrong)
         own = {i.code for i in m.issues if i.finger == "ring"}
         assert own == {"doubtful-hand"}
+
+    def test_a_marker_beyond_a_fingertip_leaves_its_tuft_on_the_bone(self):
+        """Realistic phantom 45017: a lead marker beyond the ring finger's tip, where its axis
+        starts. The ring's TUFT was put in the middle of its distal phalanx (7.1 mm off)."""
+        ph = make_phantom(45017, preset="realistic")
+        m = measure(Radiograph(ph.pixels, ph.spacing_mm, None, {}))
+        err, _ = _errors_mm(m, ph)
+        ring = err[(err.finger == "ring") & err.landmark.isin(["DIP", "TUFT", "TIP"])]
+        assert len(ring) == 3 and ring.error_mm.max() < 2.0
 
     @pytest.mark.parametrize(("seed", "finger"), [(13015, "ring"), (45016, "index")])
     def test_a_tip_bent_towards_a_touching_neighbour_is_found_on_the_line(

@@ -278,6 +278,12 @@ def _parabola_min(values: np.ndarray, s: np.ndarray, i: int) -> float:
 #: steepest one before the skeleton's tip (the bone's tuft, or the skin itself), the skin is the
 #: first such rise further on.
 SKIN_STEP = 0.15
+#: The profile's start is on something bright beyond the fingertip when its level stands above
+#: the ground's (the 10th percentile up to the skeleton's tip) by this share of the profile's
+#: range there. On realistic phantom 45017 a lead marker beyond the ring finger's tip was taken
+#: for the ground, the pulp lay below the "ground", and the bone's rise was taken for the skin
+#: (TUFT 7.1 mm off, in the middle of the distal phalanx; now 0.1 mm).
+BRIGHT_BEYOND = 0.2
 
 #: The TUFT lies at least this far (digit widths) inside the skin: on the profile, and on the
 #: distal phalanx's own line (:func:`tuft_on_bone_line`), where the skin's edge is often the
@@ -363,11 +369,21 @@ def locate_landmarks(
     # --- TIP: the first sustained rise from the background (beyond the skin) to soft tissue
     hi_tip = min(n - 2, tip_index + px(0.35))
     bg = _median(v[: max(2, px(0.15))])
-    level = bg + max(6 * noise, 0.05 * (float(v[: hi_tip + 1].max()) - bg))
+    top = float(v[: hi_tip + 1].max())
+    beyond = v[: max(2, tip_index + 1)]
+    floor = _percentile(beyond, 10)
+    bright_start = bg - floor > max(6 * noise, BRIGHT_BEYOND * (top - floor))
+    if bright_start:
+        # the axis starts on something bright beyond the fingertip (a lead marker, a bright
+        # strip at the film's edge): the ground is the dark stretch between it and the skin
+        bg = _median(beyond[beyond <= floor + 3 * noise])
+    level = bg + max(6 * noise, 0.05 * (top - bg))
+    # ... and the skin the first sustained rise after that stretch
+    first = int(np.flatnonzero(beyond <= level)[-1]) if bright_start else 0
     above = v[: hi_tip + 1] > level
     run = px(0.04)
     i_skin = next(
-        (i for i in range(len(above) - run) if above[i : i + run].all()),
+        (i for i in range(first, len(above) - run) if above[i : i + run].all()),
         int(np.argmax(grad[: hi_tip + 1])),
     )
     # the steepest point of that rise
