@@ -131,11 +131,15 @@ class DigitLandmarks:
         0-1 per landmark.
     warnings : list of (code, message)
         Doubts about this digit.
+    skin_levels : (float, float) or None
+        The profile's level on the ground beyond the skin and on the soft tissue just
+        inside it, as the TIP was found between them.
     """
 
     positions: dict[str, float] = field(default_factory=dict)
     confidence: dict[str, float] = field(default_factory=dict)
     warnings: list[tuple[str, str]] = field(default_factory=list)
+    skin_levels: tuple[float, float] | None = None
 
 
 def sample_image(
@@ -412,6 +416,7 @@ def locate_landmarks(
         out.warnings.append(("low-contrast", f"the {finger}'s skin edge is barely visible"))
     s_tip = _half_crossing(v, s, max(0, i_skin - px(0.15)), min(n - 2, i_skin + px(0.15)), bg, soft)
     out.positions["TIP"] = s_tip
+    out.skin_levels = (bg, soft)
     out.confidence["TIP"] = float(np.clip((soft - bg) / (8 * noise), 0.05, 1.0))
 
     # --- TUFT: the rise from soft tissue to bone, 0.08-0.6 widths proximal to the skin

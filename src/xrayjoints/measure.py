@@ -1207,8 +1207,10 @@ def _measure_digit(
                     r, col = aimed
         else:  # the TIP, where the axis leaves the skin; a finger's on its distal phalanx' line
             r, col = profile.point_at(at)
-            if finger != "thumb":
-                on_line = _tip_on_the_line(pixels, profile, at, landmarks, width)
+            if finger != "thumb" and found.skin_levels is not None:
+                on_line = _tip_on_the_line(
+                    pixels, profile.point_at(at), found.skin_levels, landmarks, width
+                )
                 if on_line is not None:
                     r, col = on_line
         landmarks.append(Landmark(finger, name, float(col), float(r), float(c)))
@@ -1235,7 +1237,11 @@ TIP_TURN_DEG = 40.0
 
 
 def _tip_on_the_line(
-    pixels: np.ndarray, profile: Profile, s_tip: float, landmarks: list[Landmark], width: float
+    pixels: np.ndarray,
+    tip: np.ndarray,
+    levels: tuple[float, float],
+    landmarks: list[Landmark],
+    width: float,
 ) -> np.ndarray | None:
     """Where a finger's distal phalanx' line, on from the TUFT, leaves the skin, or None.
 
@@ -1244,24 +1250,18 @@ def _tip_on_the_line(
     side of the pulp (realistic phantoms 13015's ring and 45016's index, 6.2 and 5.0 mm off,
     62 and 49 degrees off the distal phalanx' line). Past :data:`TIP_TURN_DEG`, the TIP is
     where that line, from the TUFT, first falls half-way from the pulp's level to the
-    ground's (both taken on the axis' own profile, beyond and just inside its skin). None
-    when the TIP lies within that angle, or no such fall is found within 0.8 widths.
+    ground's (`levels`, as the axis' profile gave them at its TIP, `tip`). None when the TIP
+    lies within that angle, or no such fall is found within 0.8 widths.
     """
     at = {lm.name: np.array([lm.y, lm.x]) for lm in landmarks}
     if "DIP" not in at or "TUFT" not in at:
         return None
     dip, tuft = at["DIP"], at["TUFT"]
-    tip = np.asarray(profile.point_at(s_tip), float)
-    if _angle_between(tuft - dip, tip - tuft) <= TIP_TURN_DEG:
+    if _angle_between(tuft - dip, np.asarray(tip, float) - tuft) <= TIP_TURN_DEG:
         return None
     u = (tuft - dip) / (float(np.hypot(*(tuft - dip))) + 1e-12)
-    s, v = profile.s, profile.values
-    ground = v[s < s_tip - 0.05 * width]
-    pulp = v[(s > s_tip + 0.05 * width) & (s < s_tip + 0.1 * width)]
-    if len(ground) < 3 or len(pulp) < 2:
-        return None
-    half = 0.5 * float(np.median(ground) + np.median(pulp))
-    step = float(s[1] - s[0])
+    half = 0.5 * (levels[0] + levels[1])
+    step = max(0.5, 0.01 * width)
     ray = sample_profile(
         pixels, np.array([tuft, tuft + 0.8 * width * u]), band=0.05 * width, step=step, lines=3
     )
