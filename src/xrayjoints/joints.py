@@ -375,12 +375,12 @@ def locate_landmarks(
     bg = _median(v[: max(2, px(0.15))])
     top = float(v[: hi_tip + 1].max())
     beyond = v[: max(2, tip_index + 1)]
-    floor = _percentile(beyond, 10)
-    bright_start = bg - floor > max(6 * noise, BRIGHT_BEYOND * (top - floor))
+    darkest = _percentile(beyond, 10)
+    bright_start = bg - darkest > max(6 * noise, BRIGHT_BEYOND * (top - darkest))
     if bright_start:
         # the axis starts on something bright beyond the fingertip (a lead marker, a bright
         # strip at the film's edge): the ground is the dark stretch between it and the skin
-        bg = _median(beyond[beyond <= floor + 3 * noise])
+        bg = _median(beyond[beyond <= darkest + 3 * noise])
     level = bg + max(6 * noise, 0.05 * (top - bg))
     # ... and the skin the first sustained rise after that stretch
     first = int(np.flatnonzero(beyond <= level)[-1]) if bright_start else 0
