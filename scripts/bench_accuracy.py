@@ -12,7 +12,9 @@ not use (``--seed``, default 7000). Real sets: DHA in the benchmark's mm (its
 ``spacing.csv``), RSNA in pixels and in % of the finger's manual MCP->TUFT
 length. The annotations' fingertip points are bone tips, so they are scored
 against ``TUFT``. CMC (optional in SCHEMA) has its own row and is left out of ``all``;
-``all+CMC`` includes it.
+``all+CMC`` includes it. ``along_mean`` is the mean offset along the digits (+ distal of the
+annotation or truth; see ``xrayjoints.compare.landmark_offsets``): a systematic difference
+in where a landmark is put, not scatter.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from xrayjoints.compare import landmark_errors
+from xrayjoints.compare import landmark_errors, landmark_offsets
 from xrayjoints.errors import XrayJointsError
 from xrayjoints.io import load_radiograph, read_spacing_table
 from xrayjoints.measure import measure
@@ -104,9 +106,21 @@ def _warned(
 
 
 def _report(
-    name: str, err: pd.DataFrame, presence: pd.DataFrame, *, mm: bool, rel: pd.Series | None
+    name: str,
+    err: pd.DataFrame,
+    presence: pd.DataFrame,
+    *,
+    mm: bool,
+    rel: pd.Series | None,
+    manual: pd.DataFrame,
 ) -> pd.DataFrame:
+    """Figures per landmark type.
+
+    With the mean offset along the digits, ``along_mean`` (+ distal: detections beyond their
+    annotations; in mm, or in % of the length for a set without spacing).
+    """
     rows = []
+    offsets = landmark_offsets(err, manual)
     marks = [m for m in SCORED if m in set(presence.landmark)]
     extra = [m for m in OPTIONAL if m in set(presence.landmark)]
     groups = {m: [m] for m in [*marks, *extra]}
@@ -133,11 +147,14 @@ def _report(
             )
             row["median_pct"] = float(np.nanmedian(pct))
             row["within_3pct"] = float((pct <= 3).sum() / max(len(p), 1))
+        o = offsets[offsets.landmark.isin(sel)]
+        if len(o):
+            row["along_mean"] = float(o["along_mm" if mm else "along_pct"].mean())
         rows.append(row)
     return pd.DataFrame(rows)
 
 
-def _finger_length(manual: pd.DataFrame) -> pd.Series:
+def finger_length(manual: pd.DataFrame) -> pd.Series:
     """MCP->TUFT distance of each manual finger (px)."""
     piv = manual.pivot_table(index=["image", "finger"], columns="landmark", values=["x", "y"])
     d = np.hypot(piv["x"]["MCP"] - piv["x"]["TUFT"], piv["y"]["MCP"] - piv["y"]["TUFT"])
@@ -160,8 +177,8 @@ def bench_real(root: Path) -> list[pd.DataFrame]:
         det, flags = measure_table(images)
         dt = time.perf_counter() - t0
         err, presence = landmark_errors(det, manual, spacing)
-        rel = _finger_length(manual)
-        rep = _report(name, err, presence, mm=bool(spacing), rel=rel)
+        rel = finger_length(manual)
+        rep = _report(name, err, presence, mm=bool(spacing), rel=rel, manual=manual)
         print(f"\n== {name}: {len(images)} images, {dt / len(images):.2f} s/image ==")
         print(rep.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
 
@@ -189,7 +206,7 @@ def bench_phantoms(n: int, seed: int) -> list[pd.DataFrame]:
         manual = pd.concat(truth, ignore_index=True)
         det, flags = measure_table(images)
         err, presence = landmark_errors(det, manual, spacing)
-        rep = _report(f"phantom-{preset}", err, presence, mm=True, rel=None)
+        rep = _report(f"phantom-{preset}", err, presence, mm=True, rel=None, manual=manual)
         print(f"\n== phantoms, {preset}: {n} images (seeds {seed}..{seed + n - 1}) ==")
         print(rep.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
         _warned(

@@ -7,15 +7,17 @@ Usage::
     python scripts/error_split.py --real DIR -o split.csv
 
 For every manual landmark the detected one is compared in the digit's own
-frame: *along* the manual MCP->TUFT line (positive = distal) and *across* it,
-both in % of that length. A systematic offset along the axis for every
-landmark type (TUFT included) points at an annotation convention or a
-coordinate offset rather than at the method; so does a constant (dx, dy) that
-explains much of the error. The script reports the median offsets per set and
-landmark, the bins of the total error (<= 3 %, 3-6 %, > 6 %), and the share
-within 3 % of the finger's length before and after taking one constant shift
-(the median dx, dy over all matched points) off the detections. The shift is
-a diagnosis only; xrayjoints never applies it.
+frame (``xrayjoints.compare.landmark_offsets``, which ``xrayjoints compare``
+reports too): *along* the manual MCP->TUFT line (positive = distal) and
+*across* it (positive = radial, towards the thumb), both in % of that length.
+A systematic offset along the axis for every landmark type (TUFT included)
+points at an annotation convention or a coordinate offset rather than at the
+method; so does a constant (dx, dy) that explains much of the error. The
+script reports the median offsets per set and landmark, the bins of the total
+error (<= 3 %, 3-6 %, > 6 %), and the share within 3 % of the finger's length
+before and after taking one constant shift (the median dx, dy over all
+matched points) off the detections. The shift is a diagnosis only;
+xrayjoints never applies it.
 """
 
 from __future__ import annotations
@@ -27,40 +29,41 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from bench_accuracy import REAL_DEFAULT, measure_table  # this script's folder is on sys.path
+from bench_accuracy import (  # this script's folder is on sys.path
+    REAL_DEFAULT,
+    finger_length,
+    measure_table,
+)
+from xrayjoints.compare import landmark_errors, landmark_offsets
 from xrayjoints.io import load_radiograph
 
 
 def split(root: Path, name: str) -> pd.DataFrame:
-    """One row per manual landmark of set `name` (CMC left out) with its error components."""
+    """One row per manual landmark of set `name` (CMC left out) with its error components.
+
+    The components are :func:`xrayjoints.compare.landmark_offsets`' (across: + radial),
+    in % of the digit's manual MCP->TUFT length; a landmark not detected has none.
+    """
     base = root / name
     manual = pd.read_csv(base / "landmarks.csv")
     manual = manual[manual.landmark != "CMC"]
     keys = sorted(manual.image.unique())
     detected, _flags = measure_table({k: load_radiograph(base / "images" / k) for k in keys})
-    rows = []
-    for key in keys:
-        det = detected[detected.image == key]
-        for finger, g in manual[manual.image == key].groupby("finger"):
-            m = g.set_index("landmark")[["x", "y"]].astype(float)
-            if not {"MCP", "TUFT"} <= set(m.index):
-                continue
-            axis = m.loc["TUFT"].to_numpy() - m.loc["MCP"].to_numpy()
-            length = float(np.hypot(*axis))
-            u = axis / length
-            n = np.array([-u[1], u[0]])
-            d = det[det.finger == finger].set_index("landmark")
-            for lm, (mx, my) in m.iterrows():
-                row = {"set": name, "image": key, "finger": finger, "landmark": lm}
-                row["length"] = length
-                if lm in d.index:
-                    e = np.array([d.loc[lm, "x"] - mx, d.loc[lm, "y"] - my], float)
-                    row.update(dx=e[0], dy=e[1], along=100 * e @ u / length)
-                    row.update(across=100 * e @ n / length)
-                rows.append(row)
-    out = pd.DataFrame(rows)
-    out["error_pct"] = np.hypot(out["along"], out["across"])
-    return out
+    err, presence = landmark_errors(detected, manual)
+    off = landmark_offsets(err, manual)
+    idx = ["image", "finger", "landmark"]
+    out = presence[presence.in_manual][idx].merge(err, on=idx, how="left")
+    out = out.merge(off[[*idx, "along_pct", "across_pct"]], on=idx, how="left")
+    out = out.assign(
+        set=name,
+        length=out.set_index(["image", "finger"]).index.map(finger_length(manual)).to_numpy(),
+        dx=out.x_detected - out.x_manual,
+        dy=out.y_detected - out.y_manual,
+        along=out.along_pct,
+        across=out.across_pct,
+    )
+    out = out[["set", *idx, "length", "dx", "dy", "along", "across"]]
+    return out.assign(error_pct=np.hypot(out["along"], out["across"]))
 
 
 def report(df: pd.DataFrame) -> None:

@@ -9,15 +9,20 @@ import cv2
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from xrayjoints.annotations import parse_label, read_annotations, rescale_to_images
 from xrayjoints.cli import main
 from xrayjoints.compare import (
+    OFFSET_COLUMNS,
     icc_2_1,
     landmark_errors,
+    landmark_offsets,
     landmark_summary,
     length_agreement,
     match_keys,
+    offset_summary,
 )
 from xrayjoints.errors import InputError
 
@@ -76,6 +81,89 @@ class TestLandmarkErrors:
 
     def test_keys_by_stem(self):
         assert match_keys(["sub/a.dcm", "b.png"], ["a.png", "c.png"]) == {"a.png": "sub/a.dcm"}
+
+
+def _schematic_hand(image: str = "h.png") -> tuple[pd.DataFrame, dict[str, tuple]]:
+    """A hand's manual landmarks (fingers upright, the thumb to the right, as in a left PA
+    view), and each digit's distal and radial unit vectors, worked out by hand."""
+    rows, frames = [], {}
+    for k, finger in enumerate(("index", "middle", "ring", "little")):
+        x = 300.0 - 60 * k
+        for lm, y in (("MCP", 500.0), ("PIP", 400.0), ("DIP", 340.0), ("TUFT", 300.0)):
+            rows.append((image, finger, lm, x, y))
+        frames[finger] = (np.array([0.0, -1.0]), np.array([1.0, 0.0]))  # radial: the thumb's way
+    mcp, tuft = np.array([380.0, 620.0]), np.array([460.0, 500.0])
+    u = (tuft - mcp) / np.linalg.norm(tuft - mcp)
+    for lm, p in (("MCP", mcp), ("IP", mcp + 0.6 * (tuft - mcp)), ("TUFT", tuft)):
+        rows.append((image, "thumb", lm, *p))
+    frames["thumb"] = (u, np.array([-u[1], u[0]]))  # (-u1, u0) = (0.83, 0.55): away from the index
+    return pd.DataFrame(rows, columns=["image", "finger", "landmark", "x", "y"]), frames
+
+
+class TestOffsets:
+    @settings(max_examples=40, deadline=None)
+    @given(
+        along=st.floats(-15, 15),
+        across=st.floats(-15, 15),
+        turn=st.floats(0, 2 * math.pi),
+        mirror=st.booleans(),
+    )
+    def test_offsets_in_the_digits_frame_whatever_the_pose(self, along, across, turn, mirror):
+        """A detection moved `along` distally and `across` radially is reported so, for every
+        digit, on a hand turned by any angle and on its mirror image (a right hand)."""
+        manual, frames = _schematic_hand()
+        shift = np.array([along * frames[f][0] + across * frames[f][1] for f in manual.finger])
+        detected = manual.assign(x=manual.x + shift[:, 0], y=manual.y + shift[:, 1])
+        c, s_ = math.cos(turn), math.sin(turn)
+        sign = -1.0 if mirror else 1.0
+
+        def pose(t):
+            x, y = sign * t.x.to_numpy(), t.y.to_numpy()
+            return t.assign(x=c * x - s_ * y, y=s_ * x + c * y)
+
+        err, _ = landmark_errors(pose(detected), pose(manual), {"h.png": 0.2})
+        off = landmark_offsets(err, pose(manual))
+        assert list(off.columns) == OFFSET_COLUMNS
+        assert len(off) == len(manual)
+        np.testing.assert_allclose(off.along_px, along, atol=1e-6)
+        np.testing.assert_allclose(off.across_px, across, atol=1e-6)
+        np.testing.assert_allclose(off.along_mm, 0.2 * along, atol=1e-6)
+        np.testing.assert_allclose(np.hypot(off.along_px, off.across_px), err.error_px, atol=1e-6)
+        index = off[off.finger == "index"].set_index("landmark")
+        np.testing.assert_allclose(index.along_pct, 100 * along / 200, atol=1e-6)
+
+    def test_a_digit_without_a_frame_is_left_out(self):
+        manual, _ = _schematic_hand()
+        manual = manual[~((manual.finger == "ring") & (manual.landmark == "MCP"))]
+        err, _ = landmark_errors(manual.assign(x=manual.x + 1), manual)
+        off = landmark_offsets(err, manual)
+        assert "ring" not in set(off.finger) and {"index", "thumb"} <= set(off.finger)
+        assert off.along_mm.isna().all()  # no spacing: no mm
+        no_thumb = manual[manual.finger != "thumb"]
+        err, _ = landmark_errors(no_thumb.assign(x=no_thumb.x + 1), no_thumb)
+        assert landmark_offsets(err, no_thumb).empty  # no thumb: no radial side
+
+    def test_a_systematic_offset_is_told_from_scatter(self):
+        """An annotator who marks every MCP 2 px distal of the detector's, with 1 px of
+        scatter, gives a mean along offset of -2 px whose 95 % interval leaves out zero; the
+        scattered PIPs' interval takes it in."""
+        rng = np.random.default_rng(3)
+        parts = []
+        for i in range(10):
+            manual, frames = _schematic_hand(f"h{i}.png")
+            parts.append(manual)
+        manual = pd.concat(parts, ignore_index=True)
+        u = np.array([frames[f][0] for f in manual.finger])
+        along = rng.normal(0.0, 1.0, len(manual)) - 2.0 * (manual.landmark == "MCP").to_numpy()
+        detected = manual.assign(x=manual.x + along * u[:, 0], y=manual.y + along * u[:, 1])
+        err, _ = landmark_errors(detected, manual)
+        summary = offset_summary(landmark_offsets(err, manual)).set_index(["finger", "landmark"])
+        mcp, pip = summary.loc[("all", "MCP")], summary.loc[("all", "PIP")]
+        assert mcp.n == 50 and mcp.unit == "px"
+        assert abs(mcp.along_mean + 2.0) < mcp.along_ci95 < 1.0
+        assert abs(mcp.along_mean) > mcp.along_ci95  # systematic
+        assert abs(pip.along_mean) < pip.along_ci95  # scatter
+        assert summary.loc[("index", "MCP"), "n"] == 10
 
 
 class TestAgreement:
@@ -346,6 +434,41 @@ class TestCompareCLI:
         agr = pd.read_csv(out / "length_agreement.csv")
         assert set(agr.unit) == {"mm"}
         assert "Images compared: 3" in capsys.readouterr().out
+
+    def test_offsets_along_and_across_the_digits(self, tmp_path, capsys):
+        """Detections 3 px proximal of every annotation (1 px of scatter; across, 1 px to
+        either side, half the hands each way): the offset tables and summary.md's section
+        say so, in mm with a spacing."""
+        rng = np.random.default_rng(8)
+        manual = pd.concat([_schematic_hand(f"h{i}.png")[0] for i in range(6)], ignore_index=True)
+        manual.to_csv(tmp_path / "manual.csv", index=False)
+        frames = _schematic_hand()[1]
+        u = np.array([frames[f][0] for f in manual.finger])
+        n = np.array([frames[f][1] for f in manual.finger])
+        along = -3.0 + rng.normal(0, 1, len(manual))
+        # (across: 1 px to one side on half of the hands, to the other on the rest)
+        across = np.where(manual.image.isin(["h0.png", "h2.png", "h4.png"]), 1.0, -1.0)
+        move = along[:, None] * u + across[:, None] * n
+        det = manual.assign(x=manual.x + move[:, 0], y=manual.y + move[:, 1], confidence=0.9)
+        run = tmp_path / "run"
+        run.mkdir()
+        det.to_csv(run / "landmarks.csv", index=False)
+        sp = tmp_path / "spacing.csv"
+        sp.write_text("image,spacing_mm\n" + "".join(f"h{i}.png,0.5\n" for i in range(6)))
+        out = tmp_path / "cmp"
+        args = ["compare", str(run), str(tmp_path / "manual.csv"), "-o", str(out)]
+        assert main([*args, "--spacing-file", str(sp)]) == 0
+        each = pd.read_csv(out / "landmark_offsets.csv")
+        assert list(each.columns) == OFFSET_COLUMNS and len(each) == len(manual)
+        summary = pd.read_csv(out / "offset_summary.csv").set_index(["finger", "landmark"])
+        mcp = summary.loc[("all", "MCP")]
+        assert mcp.unit == "mm" and mcp.along_mean == pytest.approx(-1.5, abs=0.4)
+        text = (out / "summary.md").read_text()
+        assert "## Where the detections lie" in text
+        section = text.split("## Where the detections lie")[1].split("## ")[0]
+        row = next(line for line in section.splitlines() if line.startswith("| MCP |"))
+        assert row.endswith("| along |")  # systematic along, not across
+        assert "## Where the detections lie" in capsys.readouterr().out
 
     def test_summary_gives_the_figures_without_cmc_too(self, tmp_path, capsys):
         """DHA: the pooled figures take in the CMCs (optional, rougher: 40 % within 2 mm)

@@ -404,6 +404,7 @@ def _run_compare(args: argparse.Namespace) -> int:
 
     summary = pd.DataFrame(columns=compare.SUMMARY_COLUMNS)
     without_cmc = None
+    offsets = None
     if manual_lm is not None:
         errors, presence = compare.landmark_errors(det_lm, manual_lm, man_spacing)
         summary = compare.landmark_summary(errors, presence)
@@ -411,6 +412,11 @@ def _run_compare(args: argparse.Namespace) -> int:
             without_cmc = compare.error_stats(errors[errors.landmark != "CMC"])
         atomic_write_csv(errors, out / "landmark_errors.csv")
         atomic_write_csv(summary, out / "landmark_summary.csv")
+        # (beyond SCHEMA's tables: the errors split along and across each digit)
+        each = compare.landmark_offsets(errors, manual_lm)
+        offsets = compare.offset_summary(each)
+        atomic_write_csv(each, out / "landmark_offsets.csv")
+        atomic_write_csv(offsets, out / "offset_summary.csv")
         error_boxplot_png(errors, "mm" if all_mm else "px", out / "error_by_landmark.png")
 
     # segment lengths, in mm where every image has a spacing
@@ -439,7 +445,12 @@ def _run_compare(args: argparse.Namespace) -> int:
         if len(g) >= 2:
             bland_altman_png(g, str(seg), unit, out / f"bland_altman_{seg}.png")
     text = summary_markdown(
-        summary, agreement, n_images=len(keymap), notes=notes, without_cmc=without_cmc
+        summary,
+        agreement,
+        n_images=len(keymap),
+        notes=notes,
+        without_cmc=without_cmc,
+        offsets=offsets,
     )
     atomic_write_text(text, out / "summary.md")
     print(text)

@@ -18,14 +18,18 @@ from .anatomy import FINGERS, LANDMARKS
 __all__ = [
     "AGREEMENT_COLUMNS",
     "ERROR_COLUMNS",
+    "OFFSET_COLUMNS",
+    "OFFSET_SUMMARY_COLUMNS",
     "SDR_RADII_MM",
     "SUMMARY_COLUMNS",
     "error_stats",
     "icc_2_1",
     "landmark_errors",
+    "landmark_offsets",
     "landmark_summary",
     "length_agreement",
     "match_keys",
+    "offset_summary",
 ]
 
 ERROR_COLUMNS = [
@@ -37,6 +41,14 @@ SUMMARY_COLUMNS = [
     "finger", "landmark", "n", "missing", "extra", "mean_px", "sd_px", "median_px", "p95_px",
     "mean_mm", "sd_mm", "median_mm", "p95_mm", "sdr_2mm", "sdr_2_5mm", "sdr_3mm", "sdr_4mm",
     "sdr_10mm",
+]  # fmt: skip
+OFFSET_COLUMNS = [
+    "image", "finger", "landmark", "along_px", "across_px", "along_mm", "across_mm",
+    "along_pct", "across_pct",
+]  # fmt: skip
+OFFSET_SUMMARY_COLUMNS = [
+    "finger", "landmark", "n", "along_mean", "along_sd", "along_ci95", "across_mean",
+    "across_sd", "across_ci95", "along_pct", "across_pct", "unit",
 ]  # fmt: skip
 AGREEMENT_COLUMNS = [
     "finger", "segment", "n", "mean_detected", "mean_manual", "mae", "bias", "sd_diff",
@@ -170,6 +182,141 @@ def landmark_summary(errors: pd.DataFrame, presence: pd.DataFrame) -> pd.DataFra
         row["extra"] = int((~sel_p.in_manual & sel_p.in_detected).sum())
         rows.append(row)
     return pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
+
+
+def _finger_frames(manual: pd.DataFrame) -> dict[tuple[str, str], tuple[np.ndarray, ...]]:
+    """Each manual digit's frame: its MCP, the unit vectors along it and across it, its length.
+
+    Along points from the MCP to the TUFT (the TIP without one), distal positive. Across
+    points to the radial side (towards the thumb): for a finger, the side on which the same
+    hand's thumb MCP lies; for the thumb, the side away from the index MCP. Without that
+    other digit's MCP, or with a zero length, the digit has no frame.
+    """
+    pts = {
+        (str(r.image), str(r.finger), str(r.landmark)): np.array([r.x, r.y], float)
+        for r in manual.itertuples()
+    }
+    frames = {}
+    for image, finger in {(i, f) for i, f, _ in pts}:
+        base = pts.get((image, finger, "MCP"))
+        end = pts.get((image, finger, "TUFT"), pts.get((image, finger, "TIP")))
+        ref = pts.get((image, "index" if finger == "thumb" else "thumb", "MCP"))
+        if base is None or end is None or ref is None:
+            continue
+        length = float(np.hypot(*(end - base)))
+        if not length > 0:
+            continue
+        u = (end - base) / length
+        n = np.array([-u[1], u[0]])
+        toward = float(np.dot(ref - base, n))
+        if toward == 0:
+            continue
+        n = n * (np.sign(toward) if finger != "thumb" else -np.sign(toward))
+        frames[(image, finger)] = (base, u, n, np.array(length))
+    return frames
+
+
+def landmark_offsets(errors: pd.DataFrame, manual: pd.DataFrame) -> pd.DataFrame:
+    """Each detected landmark's offset from its manual one, in the digit's own frame.
+
+    The error of :func:`landmark_errors` split into a component along the
+    digit (from its manual MCP to its manual TUFT: positive = the detection
+    lies distal of the annotation) and one across it (positive = on the
+    radial side, towards the thumb; see :func:`_finger_frames`), in pixels,
+    in mm where `errors` has them, and in % of the digit's manual MCP->TUFT
+    length. A mean offset far from zero is a systematic difference (an
+    annotator who marks a joint on one of its bone ends rather than in the
+    middle of its space, say), not scatter.
+
+    Parameters
+    ----------
+    errors : pandas.DataFrame
+        ``landmark_errors.csv`` rows (image keys as in `manual`).
+    manual : pandas.DataFrame
+        The manual landmarks table the errors were measured against.
+
+    Returns
+    -------
+    pandas.DataFrame
+        :data:`OFFSET_COLUMNS`; a digit without a frame (no manual MCP or tip,
+        or no thumb / index MCP to tell the radial side) is left out.
+
+    Examples
+    --------
+    >>> man = pd.DataFrame({"image": "a", "finger": ["index", "index", "thumb"],
+    ...                     "landmark": ["MCP", "TUFT", "MCP"],
+    ...                     "x": [100.0, 100.0, 40.0], "y": [100.0, 20.0, 140.0]})
+    >>> err = pd.DataFrame({"image": ["a"], "finger": ["index"], "landmark": ["MCP"],
+    ...                     "x_detected": [98.0], "y_detected": [104.0],
+    ...                     "x_manual": [100.0], "y_manual": [100.0],
+    ...                     "error_px": [np.hypot(2, 4)], "error_mm": [np.nan]})
+    >>> off = landmark_offsets(err, man)  # 4 px proximal, 2 px towards the thumb
+    >>> off[["along_px", "across_px", "along_pct"]].round(2).to_dict("records")
+    [{'along_px': -4.0, 'across_px': 2.0, 'along_pct': -5.0}]
+    """
+    frames = _finger_frames(manual[["image", "finger", "landmark", "x", "y"]])
+    rows = []
+    for r in errors.itertuples():
+        frame = frames.get((str(r.image), str(r.finger)))
+        if frame is None:
+            continue
+        _base, u, n, length = frame
+        d = np.array([r.x_detected - r.x_manual, r.y_detected - r.y_manual], float)
+        along, across = float(d @ u), float(d @ n)
+        if r.error_px > 0:
+            scale = r.error_mm / r.error_px  # (NaN without a spacing)
+        else:
+            scale = 0.0 if np.isfinite(r.error_mm) else math.nan
+        rows.append(
+            {
+                "image": r.image,
+                "finger": r.finger,
+                "landmark": r.landmark,
+                "along_px": along,
+                "across_px": across,
+                "along_mm": along * scale,
+                "across_mm": across * scale,
+                "along_pct": 100 * along / float(length),
+                "across_pct": 100 * across / float(length),
+            }
+        )
+    return pd.DataFrame(rows, columns=OFFSET_COLUMNS)
+
+
+def offset_summary(offsets: pd.DataFrame) -> pd.DataFrame:
+    """Mean offsets in the digits' frames, per finger and landmark and pooled over fingers.
+
+    In mm where every row has them, else in px (the ``unit`` column); ``ci95``
+    is the half width of the mean's 95 % confidence interval (Student's t), so
+    that a mean whose interval excludes zero is a systematic offset.
+    ``along_pct`` and ``across_pct`` are the means in % of the digits' lengths.
+    """
+    unit = "mm" if len(offsets) and offsets["along_mm"].notna().all() else "px"
+    rows = []
+    marks = [m for m in LANDMARKS if m in set(offsets["landmark"])]
+    fingers = [f for f in FINGERS if f in set(offsets["finger"])]
+    groups = [(f, m) for f in fingers for m in marks] + [("all", m) for m in marks]
+    for f, m in groups:
+        g = offsets[offsets.landmark == m]
+        if f != "all":
+            g = g[g.finger == f]
+        if g.empty:
+            continue
+        row: dict[str, object] = {"finger": f, "landmark": m, "n": len(g), "unit": unit}
+        for part in ("along", "across"):
+            v = g[f"{part}_{unit}"].to_numpy(float)
+            sd = float(v.std(ddof=1)) if len(v) > 1 else math.nan
+            half = (
+                float(sps.t.ppf(0.975, len(v) - 1) * sd / math.sqrt(len(v)))
+                if len(v) > 1
+                else math.nan
+            )
+            row[f"{part}_mean"] = float(v.mean())
+            row[f"{part}_sd"] = sd
+            row[f"{part}_ci95"] = half
+            row[f"{part}_pct"] = float(g[f"{part}_pct"].mean())
+        rows.append(row)
+    return pd.DataFrame(rows, columns=OFFSET_SUMMARY_COLUMNS)
 
 
 def icc_2_1(ratings: np.ndarray) -> tuple[float, float, float]:

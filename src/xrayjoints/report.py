@@ -165,14 +165,29 @@ def _f(value: float, digits: int = 2) -> str:
     return "–" if value != value else f"{value:.{digits}f}"
 
 
+def _pm(mean: float, half: float) -> str:
+    """A signed mean and the half width of its interval (none with a single value)."""
+    if mean != mean:
+        return "–"
+    return f"{mean:+.2f}" if half != half else f"{mean:+.2f} ± {half:.2f}"
+
+
 def summary_markdown(
-    summary, agreement, *, n_images: int, notes: list[str], without_cmc: dict | None = None
+    summary,
+    agreement,
+    *,
+    n_images: int,
+    notes: list[str],
+    without_cmc: dict | None = None,
+    offsets=None,
 ) -> str:
     """``summary.md``: the headline figures of a comparison.
 
     `without_cmc` (the pooled figures of every landmark but CMC, see
     :func:`xrayjoints.compare.error_stats`) adds a line for the landmarks the paper's
     lengths need: CMC is optional and rougher, and pools into the figures above.
+    `offsets` (:func:`xrayjoints.compare.offset_summary`) adds a table of the mean
+    offsets in the digits' frames, per landmark, pooled over fingers.
     """
     lines = ["# xrayjoints comparison", "", f"Images compared: {n_images}", ""]
     if not summary.empty:
@@ -221,6 +236,30 @@ def summary_markdown(
                     row += f" {_f(100 * r.sdr_2mm, 1)} % |"
                 lines.append(row)
             lines.append("")
+    if offsets is not None and not offsets.empty:
+        pooled = offsets[offsets.finger == "all"]
+        u = str(pooled.unit.iloc[0]) if len(pooled) else "px"
+        lines += [
+            "## Where the detections lie (detected − manual, in each digit's frame)",
+            "",
+            "Mean offset along the digit (+ distal) and across it (+ radial, towards the "
+            "thumb), ± the half width of its 95 % interval. An interval that leaves out 0 is "
+            "a systematic offset, not scatter: often a convention (a joint marked on one of "
+            "its bone ends instead of in the middle of its space).",
+            "",
+            f"| landmark | n | along ({u}) | across ({u}) | along (% of length) | systematic |",
+            "|---|---|---|---|---|---|",
+        ]
+        for r in pooled.itertuples():
+            along_sys = bool(abs(r.along_mean) > r.along_ci95)
+            across_sys = bool(abs(r.across_mean) > r.across_ci95)
+            which = [w for w, b in (("along", along_sys), ("across", across_sys)) if b]
+            lines.append(
+                f"| {r.landmark} | {r.n} | {_pm(r.along_mean, r.along_ci95)} | "
+                f"{_pm(r.across_mean, r.across_ci95)} | {_pm(r.along_pct, float('nan'))} | "
+                f"{', '.join(which) or 'no'} |"
+            )
+        lines.append("")
     if agreement is not None and not agreement.empty:
         lines += [
             "## Segment lengths (pooled over fingers)",
