@@ -1938,6 +1938,28 @@ class TestMeasure:
             line for line in plain if not line.startswith("ring:")
         ]
 
+    def test_the_overlay_draws_the_axes_up_to_their_last_landmark(self, measured):
+        """An axis tracked on into the wrist is drawn to just past its digit's most proximal
+        landmark (CMC where found): a start of the axis that reaches every landmark's nearest
+        point and ends at most 0.3 of its width beyond the last one. A digit without landmarks
+        keeps its whole axis."""
+        from xrayjoints.report import AXIS_BEYOND, drawn_axis
+
+        cut = 0
+        for finger, axis in measured.axes.items():
+            pts = axis.points
+            mine = [lm for lm in measured.landmarks if lm.finger == finger]
+            drawn = drawn_axis(pts, mine, axis.width)
+            assert np.array_equal(drawn, pts[: len(drawn)]), finger
+            arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+            near = [int(np.argmin(np.hypot(*(pts - [lm.y, lm.x]).T))) for lm in mine]
+            assert max(near) < len(drawn), finger
+            step = float(np.max(np.diff(arc)))
+            assert arc[len(drawn) - 1] - arc[max(near)] <= AXIS_BEYOND * axis.width + step
+            cut += len(drawn) < len(pts)
+            assert len(drawn_axis(pts, [], axis.width)) == len(pts)
+        assert cut >= 1  # (two of this phantom's axes run on past their CMCs)
+
     def test_accuracy_on_a_phantom(self, measured, phantom):
         err, presence = _errors_mm(measured, phantom)
         assert presence.in_detected[presence.in_manual].mean() >= 0.95

@@ -52,6 +52,45 @@ def overlay_text(m: Measurement) -> list[str]:
     return lines
 
 
+#: An axis is drawn this many of its digit's widths past its most proximal landmark.
+AXIS_BEYOND = 0.3
+
+
+def drawn_axis(points: np.ndarray, landmarks: list, width: float | None = None) -> np.ndarray:
+    """The part of a digit's axis an overlay shows: up to just past its most proximal landmark.
+
+    The axis is tracked on into the palm and the wrist beyond what was measured on it (to
+    look for the metacarpal's base); drawn to its end, the axes of a small hand cross in
+    the carpus and look like errors. It is cut :data:`AXIS_BEYOND` widths (`width`; default
+    a twentieth of the axis' length) past the axis point nearest its most proximal
+    landmark. Without landmarks the whole axis is drawn.
+
+    Parameters
+    ----------
+    points : ndarray, shape (N, 2)
+        (row, col) of the axis, distal first.
+    landmarks : list of Landmark
+        The digit's landmarks (x = column, y = row).
+
+    Examples
+    --------
+    >>> from xrayjoints.measure import Landmark
+    >>> axis = np.column_stack([np.arange(100.0), np.zeros(100)])
+    >>> len(drawn_axis(axis, [Landmark("index", "MCP", 0.0, 40.0, 1.0)], width=10))
+    44
+    """
+    pts = np.asarray(points, float)
+    if not landmarks or len(pts) < 2:
+        return pts
+    at = np.array([[lm.y, lm.x] for lm in landmarks], float)
+    nearest = np.argmin(((pts[None, :, :] - at[:, None, :]) ** 2).sum(axis=2), axis=1)
+    seg = np.hypot(*np.diff(pts, axis=0).T)
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    w = width if width is not None else arc[-1] / 20
+    stop = int(np.searchsorted(arc, arc[int(nearest.max())] + AXIS_BEYOND * w, side="right"))
+    return pts[: max(stop, 2)]
+
+
 def draw_overlay(
     pixels: npt.NDArray[np.floating], m: Measurement, *, max_side: int = 1200
 ) -> bytes:
@@ -77,7 +116,9 @@ def draw_overlay(
     canvas = cv2.cvtColor((small * 255).astype(np.uint8), cv2.COLOR_GRAY2BGR)
     font, fs, th = cv2.FONT_HERSHEY_SIMPLEX, 0.4, 1
     for axis in m.axes.values():
-        pts = np.round(axis.points[:, ::-1] * scale).astype(np.int32)
+        mine = [lm for lm in m.landmarks if lm.finger == axis.finger]
+        drawn = drawn_axis(axis.points, mine, axis.width)
+        pts = np.round(drawn[:, ::-1] * scale).astype(np.int32)
         cv2.polylines(canvas, [pts], False, _AXIS, 1, cv2.LINE_AA)
     for lm in m.landmarks:
         c = _COLOURS.get(lm.name, (255, 255, 255))
