@@ -418,6 +418,10 @@ class TestFilmInside:
         np.testing.assert_allclose(got.y, want.y + 400)
         for finger, axis in m.axes.items():
             np.testing.assert_allclose(axis.points, measured.axes[finger].points + [400, 100])
+            if axis.metacarpal is not None:  # (the metacarpal's track is moved with them)
+                np.testing.assert_allclose(
+                    axis.metacarpal, measured.axes[finger].metacarpal + [400, 100]
+                )
 
 
 class TestFilmTilt:
@@ -1958,6 +1962,15 @@ class TestMeasure:
             assert arc[len(drawn) - 1] - arc[max(near)] <= AXIS_BEYOND * axis.width + step
             cut += len(drawn) < len(pts)
             assert len(drawn_axis(pts, [], axis.width)) == len(pts)
+            # a digit with a CMC keeps the track its metacarpal was followed on, from the MCP
+            cmc = [lm for lm in mine if lm.name == "CMC"]
+            assert (axis.metacarpal is not None) == bool(cmc), finger
+            if cmc:
+                mcp = next(lm for lm in mine if lm.name == "MCP")
+                start = axis.metacarpal[0]
+                assert np.hypot(start[0] - mcp.y, start[1] - mcp.x) < 0.3 * axis.width
+                ends = np.hypot(*(axis.metacarpal - [cmc[0].y, cmc[0].x]).T).min()
+                assert ends < 0.3 * axis.width, finger  # (the CMC is centred across from it)
         assert cut >= 1  # (two of this phantom's axes run on past their CMCs)
 
     def test_accuracy_on_a_phantom(self, measured, phantom):

@@ -128,6 +128,9 @@ class DigitAxis:
         Index in `points` of the skeleton's tip (the skin lies a little distal).
     confidence : float
         Of the finger's identity (0-1).
+    metacarpal : ndarray, shape (K, 2), optional
+        (row, col) of the track followed from the MCP along the metacarpal, where its base
+        (CMC) was found on it; the axis itself runs on straight past the MCP.
     """
 
     finger: str
@@ -135,6 +138,7 @@ class DigitAxis:
     width: float
     tip_index: int = 0
     confidence: float = 1.0
+    metacarpal: np.ndarray | None = field(default=None, repr=False)
 
 
 def find_tips(hm: HandMask) -> list[TipCandidate]:

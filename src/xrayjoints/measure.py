@@ -468,6 +468,9 @@ def _mapped(m: Measurement, affine: np.ndarray) -> Measurement:
     for axis in m.axes.values():
         xy = axis.points[:, ::-1] @ a.T + t
         axis.points = np.ascontiguousarray(xy[:, ::-1])
+        if axis.metacarpal is not None:
+            xy = axis.metacarpal[:, ::-1] @ a.T + t
+            axis.metacarpal = np.ascontiguousarray(xy[:, ::-1])
     return m
 
 
@@ -879,6 +882,8 @@ def _measure_once(
         cmc = _cmc_on(pixels, pts, marks[finger], finger, start.width, j1)
         if cmc is not None:
             marks[finger].append(cmc)
+            if finger in result.axes:
+                result.axes[finger].metacarpal = pts
     result.landmarks = [lm for finger in marks for lm in marks[finger]]
     result.issues += _odd_lengths(result.landmarks) + _off_line(result.landmarks)
     return result

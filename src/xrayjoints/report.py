@@ -117,9 +117,17 @@ def draw_overlay(
     font, fs, th = cv2.FONT_HERSHEY_SIMPLEX, 0.4, 1
     for axis in m.axes.values():
         mine = [lm for lm in m.landmarks if lm.finger == axis.finger]
-        drawn = drawn_axis(axis.points, mine, axis.width)
-        pts = np.round(drawn[:, ::-1] * scale).astype(np.int32)
-        cv2.polylines(canvas, [pts], False, _AXIS, 1, cv2.LINE_AA)
+        parts = [drawn_axis(axis.points, mine, axis.width)]
+        if axis.metacarpal is not None:
+            # the metacarpal as it was followed to its base, from the MCP on
+            cmc = [lm for lm in mine if lm.name == "CMC"]
+            parts = [
+                drawn_axis(axis.points, [lm for lm in mine if lm.name != "CMC"], 0.0),
+                drawn_axis(axis.metacarpal, cmc, axis.width),
+            ]
+        for drawn in parts:
+            pts = np.round(drawn[:, ::-1] * scale).astype(np.int32)
+            cv2.polylines(canvas, [pts], False, _AXIS, 1, cv2.LINE_AA)
     for lm in m.landmarks:
         c = _COLOURS.get(lm.name, (255, 255, 255))
         x, y = round(lm.x * scale), round(lm.y * scale)
