@@ -108,6 +108,30 @@ class TestHand:
         # the touching digit keeps its length below the edge, apart from it
         assert rest[band + 20 : 200, 100:120].all() and not rest[band : band + 11, 100:120].any()
 
+    def test_a_digit_at_a_strips_end_keeps_its_tip(self):
+        """A film edge along the top ends in a thumb that crosses the border (DHA 3231 turned
+        a quarter): the thumb's rounded outline beside the strip is no part of the strip."""
+        from xrayjoints.hand import border_band, border_strips
+
+        n = 358
+        band = border_band((n, 512))
+        mask = np.zeros((n, 512), np.uint8)
+        mask[band : band + 2, 20:240] = 1  # the film's edge, 2 px deep, 220 columns long
+        # the thumb, slanted, its end beyond the top border; its side meets the edge's end
+        cv2.ellipse(mask, (262, 40), (24, 90), -30, 0, 360, 1, thickness=-1)
+        mask[:band] = 0
+        mask = mask.astype(bool)
+        thumb = np.zeros_like(mask, np.uint8)
+        cv2.ellipse(thumb, (262, 40), (24, 90), -30, 0, 360, 1, thickness=-1)
+        thumb = thumb.astype(bool) & mask
+        strips = border_strips(mask, band)
+        assert not (strips & ~mask).any()
+        assert strips[band : band + 2, 20:220].all()  # the edge goes
+        # the thumb loses a few rows along the border, not its tip (before: the 36 rows the
+        # strip's search reaches in, a third of what is left of it)
+        assert not strips[band + 6 :].any()
+        assert thumb[band + 6 :].sum() > 0.9 * thumb.sum()
+
     def test_a_short_edge_is_no_strip(self):
         from xrayjoints.hand import STRIP_LENGTH, border_band, border_strips
 
@@ -3288,21 +3312,20 @@ def test_real_faded_film_keeps_its_faint_joints(real_data, monkeypatch, rule):
     assert any(i.code == "faint-joints" and "little" in i.message for i in m.issues)
 
 
-@pytest.mark.parametrize("rule", [True, False])
-def test_real_cut_thumb_at_another_working_size(real_data, monkeypatch, rule):
-    """DHA 3231's thumb runs off the image's side beyond its IP. Read at a working size of 460
-    px (the hand a tenth smaller in the mask, as on a film where it fills less of the image),
-    the edge was taken for its tip: the IP was put on the MCP and the MCP on the carpus (57
-    and 100 % of the length off). A cut digit's distal segment is now only known to be at
-    least as long as it looks (IP 1.4 %, MCP 2.3 % off)."""
-    import xrayjoints.joints as J
+@pytest.mark.parametrize("work", [420, 460, 500])
+def test_real_cut_thumb_at_another_working_size(real_data, work):
+    """DHA 3231's thumb runs off the image's side beyond its IP, where a film's edge runs along
+    that side. Read at a working size of 460 px (the hand a tenth smaller in the mask, as on a
+    film where it fills less of the image), the edge was taken for its tip: the IP was put on
+    the MCP and the MCP on the carpus (57 and 100 % of the length off). A cut digit's distal
+    segment became one only known to be at least as long as it looks (``joints._open_distal``:
+    IP 1.4 %, MCP 2.3 % off), and the edge's strip no longer takes the thumb's rounded side
+    with it (``hand.border_strips``; at 460 px the thumb is then right with or without that
+    rule: 3.5 % off, its MCP on the physis)."""
     from xrayjoints.io import load_radiograph
 
     base = real_data / "dha"
-    if not rule:
-        monkeypatch.setattr(J, "_open_distal", lambda seg, finger: seg)
-    m = measure(load_radiograph(base / "images" / "3231.png"), MeasureParams(work_long_side=460))
-    assert any(i.code == "finger-cut" and "thumb" in i.message for i in m.issues)
+    m = measure(load_radiograph(base / "images" / "3231.png"), MeasureParams(work_long_side=work))
     table = m.landmarks_table("3231.png").query("finger == 'thumb'").set_index("landmark")
     manual = pd.read_csv(base / "landmarks.csv")
     manual = manual.query("image == '3231.png' and finger == 'thumb'").set_index("landmark")
@@ -3311,7 +3334,35 @@ def test_real_cut_thumb_at_another_working_size(real_data, monkeypatch, rule):
         np.hypot(*(table.loc[lm, ["x", "y"]] - manual.loc[lm, ["x", "y"]])) / length
         for lm in ("MCP", "IP")
     )
-    assert (worst < 0.05) == rule  # (2.3 %; 100 % without)
+    assert worst < 0.05  # (1.7-3.6 %)
+
+
+@pytest.mark.parametrize("quarter", [1, 2, 3])
+def test_real_thumb_beside_a_film_edge_turned(real_data, quarter):
+    """DHA 3231 turned by quarter turns: its thumb, cut by the image's side where a film's edge
+    runs along it, was lost from the linear reading at two of them (the edge's strip took the
+    thumb's rounded side, and the thumb's end with it, as deep as a strip is looked for; the
+    log-scale reading was kept) and at the third its MCP was put 16 % of the length off. Now
+    every turn finds the thumb, its joints as near the annotated ones as upright."""
+    from xrayjoints.io import Radiograph, load_radiograph
+
+    base = real_data / "dha"
+    rg = load_radiograph(base / "images" / "3231.png")
+    manual = pd.read_csv(base / "landmarks.csv")
+    manual = manual.query("image == '3231.png' and finger == 'thumb'").set_index("landmark")
+    length = np.hypot(*(manual.loc["TUFT", ["x", "y"]] - manual.loc["MCP", ["x", "y"]]))
+    h, w = rg.pixels.shape
+    m = measure(Radiograph(np.rot90(rg.pixels, quarter).copy(), None, None, {}))
+    assert not any(i.code == "finger-missing" for i in m.issues)
+    got = m.landmarks_table("t").query("finger == 'thumb'").set_index("landmark")
+    for lm in ("MCP", "IP"):
+        x, y = manual.loc[lm, ["x", "y"]]
+        hh, ww = h, w
+        for _ in range(quarter):  # (np.rot90: a quarter turn anticlockwise)
+            x, y = y, (ww - 1) - x
+            hh, ww = ww, hh
+        # (upright: 3.6 and 1.5 % of the length off; turned: 0.6-3.4 and 0.7-0.8 %)
+        assert np.hypot(got.loc[lm, "x"] - x, got.loc[lm, "y"] - y) < 0.05 * length
 
 
 @pytest.mark.parametrize("rule", [True, False])

@@ -511,13 +511,14 @@ def _strip_reach(
     zone : ndarray of bool, shape (depth + 1, k)
         The mask in from the edge: row 0 on the edge, one column per position along it.
     length : float
-        The least number of thin columns in a stretch that makes it a strip.
+        The least number of thin columns in a stretch that makes it a strip, those of a digit
+        beside it not counted: a thin column more than 2 pixels (and a tenth) deeper than the
+        line fitted to the thin columns' depths is a digit's.
     line_depth : float, optional
         The strip is a straight line (a film's edge, a ruler) whose depth is at most
-        this, in the median (a wider straight strip is a digit). Its inner side is
-        then the line fitted to the thin columns' depths, and a column more than
-        2 pixels (and a tenth) off that line is a digit beside the strip, where the
-        strip reaches as deep as the line.
+        this, in the median (a wider straight strip is a digit). A column that far off
+        the line on either side is then a digit beside the strip, where the strip
+        reaches as deep as the line.
 
     Returns
     -------
@@ -536,19 +537,29 @@ def _strip_reach(
         k = cols[thin[lo:hi]]
         if len(k) < length:
             continue
+        # the strip's inner side is about a line (a film's edge, a little tilted): thin columns
+        # far off the line fitted to the thin ones are a digit's (the fit is refined once
+        # without them). Where a digit's rounded tip touches the strip, its outline makes thin
+        # columns too, their runs rising steeply to the full depth: taken for the strip, they
+        # and the digit beyond them would be cut to that depth (DHA 3231 turned a quarter
+        # lost its thumb's tip so)
+        for _ in range(2):
+            fit = np.polyval(np.polyfit(k, run[k], 1), cols)
+            off = run[lo:hi] - fit
+            if line_depth is None:  # (along the border only a digit deeper than the strip is)
+                off = np.maximum(off, 0.0)
+            k = cols[thin[lo:hi] & (np.abs(off) <= 2.0 + 0.1 * fit)]
+            if len(k) < length:
+                break
+        if len(k) < length:
+            continue
         if line_depth is not None:
-            # a straight strip has a straight inner side: columns off the line fitted to
-            # the thin ones are a digit beside it (the fit is refined once without them)
-            for _ in range(2):
-                fit = np.polyval(np.polyfit(k, run[k], 1), cols)
-                k = cols[thin[lo:hi] & (np.abs(run[lo:hi] - fit) <= 2.0 + 0.1 * fit)]
-                if len(k) < length:
-                    break
-            if len(k) < length or np.median(run[k]) > line_depth:
+            # a straight strip: a digit beside it is cut along the line
+            if np.median(run[k]) > line_depth:
                 continue
             reach[lo:hi] = np.where(np.isin(cols, k), run[lo:hi], np.maximum(fit, 0) + 1)
             continue
-        reach[lo:hi] = np.where(thin[lo:hi], run[lo:hi], np.interp(cols, k, run[k]) + 1)
+        reach[lo:hi] = np.where(np.isin(cols, k), run[lo:hi], np.interp(cols, k, run[k]) + 1)
     return reach
 
 
