@@ -115,15 +115,13 @@ class TestHand:
 
         n = 358
         band = border_band((n, 512))
-        mask = np.zeros((n, 512), np.uint8)
-        mask[band : band + 2, 20:240] = 1  # the film's edge, 2 px deep, 220 columns long
         # the thumb, slanted, its end beyond the top border; its side meets the edge's end
-        cv2.ellipse(mask, (262, 40), (24, 90), -30, 0, 360, 1, thickness=-1)
-        mask[:band] = 0
-        mask = mask.astype(bool)
-        thumb = np.zeros_like(mask, np.uint8)
+        thumb = np.zeros((n, 512), np.uint8)
         cv2.ellipse(thumb, (262, 40), (24, 90), -30, 0, 360, 1, thickness=-1)
-        thumb = thumb.astype(bool) & mask
+        thumb[:band] = 0
+        thumb = thumb.astype(bool)
+        mask = thumb.copy()
+        mask[band : band + 2, 20:240] = True  # the film's edge, 2 px deep, 220 columns long
         strips = border_strips(mask, band)
         assert not (strips & ~mask).any()
         assert strips[band : band + 2, 20:220].all()  # the edge goes
