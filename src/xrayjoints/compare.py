@@ -184,8 +184,10 @@ def landmark_summary(errors: pd.DataFrame, presence: pd.DataFrame) -> pd.DataFra
     return pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
 
 
-def _finger_frames(manual: pd.DataFrame) -> dict[tuple[str, str], tuple[np.ndarray, ...]]:
-    """Each manual digit's frame: its MCP, the unit vectors along it and across it, its length.
+def _finger_frames(
+    manual: pd.DataFrame,
+) -> dict[tuple[str, str], tuple[np.ndarray, np.ndarray, float]]:
+    """Each manual digit's frame: the unit vectors along it and across it, and its length.
 
     Along points from the MCP to the TUFT (the TIP without one), distal positive. Across
     points to the radial side (towards the thumb): for a finger, the side on which the same
@@ -212,7 +214,7 @@ def _finger_frames(manual: pd.DataFrame) -> dict[tuple[str, str], tuple[np.ndarr
         if toward == 0:
             continue
         n = n * (np.sign(toward) if finger != "thumb" else -np.sign(toward))
-        frames[(image, finger)] = (base, u, n, np.array(length))
+        frames[(image, finger)] = (u, n, length)
     return frames
 
 
@@ -260,7 +262,7 @@ def landmark_offsets(errors: pd.DataFrame, manual: pd.DataFrame) -> pd.DataFrame
         frame = frames.get((str(r.image), str(r.finger)))
         if frame is None:
             continue
-        _base, u, n, length = frame
+        u, n, length = frame
         d = np.array([r.x_detected - r.x_manual, r.y_detected - r.y_manual], float)
         along, across = float(d @ u), float(d @ n)
         if r.error_px > 0:
@@ -276,8 +278,8 @@ def landmark_offsets(errors: pd.DataFrame, manual: pd.DataFrame) -> pd.DataFrame
                 "across_px": across,
                 "along_mm": along * scale,
                 "across_mm": across * scale,
-                "along_pct": 100 * along / float(length),
-                "across_pct": 100 * across / float(length),
+                "along_pct": 100 * along / length,
+                "across_pct": 100 * across / length,
             }
         )
     return pd.DataFrame(rows, columns=OFFSET_COLUMNS)

@@ -465,12 +465,14 @@ def _mapped(m: Measurement, affine: np.ndarray) -> Measurement:
         x, y = a @ [lm.x, lm.y] + t
         moved.append(Landmark(lm.finger, lm.name, float(x), float(y), lm.confidence))
     m.landmarks = moved
+
+    def rows_cols(points: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray((points[:, ::-1] @ a.T + t)[:, ::-1])
+
     for axis in m.axes.values():
-        xy = axis.points[:, ::-1] @ a.T + t
-        axis.points = np.ascontiguousarray(xy[:, ::-1])
+        axis.points = rows_cols(axis.points)
         if axis.metacarpal is not None:
-            xy = axis.metacarpal[:, ::-1] @ a.T + t
-            axis.metacarpal = np.ascontiguousarray(xy[:, ::-1])
+            axis.metacarpal = rows_cols(axis.metacarpal)
     return m
 
 

@@ -117,8 +117,9 @@ def draw_overlay(
     font, fs, th = cv2.FONT_HERSHEY_SIMPLEX, 0.4, 1
     for axis in m.axes.values():
         mine = [lm for lm in m.landmarks if lm.finger == axis.finger]
-        parts = [drawn_axis(axis.points, mine, axis.width)]
-        if axis.metacarpal is not None:
+        if axis.metacarpal is None:
+            parts = [drawn_axis(axis.points, mine, axis.width)]
+        else:
             # the metacarpal as it was followed to its base, from the MCP on
             cmc = [lm for lm in mine if lm.name == "CMC"]
             parts = [
