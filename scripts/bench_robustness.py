@@ -14,6 +14,13 @@ depends on chance (a threshold, a candidate's score) rather than on anatomy.
 Errors are in % of the finger's manual MCP->TUFT length for both sets (the
 millimetres of DHA do not survive a rescale); CMC is left out.
 
+Repeatability: for the transforms that only move the film (``shift``, ``padF...``, ``phaseRC``)
+and with ``none`` in the run, a second table gives how far each landmark moved against the film
+between that copy and the film as stored (its offset from the manual point, which moves with
+the film, compared), in % of the finger's length: the share of landmarks moved more than 1 % and
+3 %, and of those found in one reading and not in the other. Measured twice, a landmark should
+stay where it was.
+
 Transforms:
 
 - ``none``: as stored.
@@ -38,6 +45,10 @@ Transforms:
   film or a noisy detector; ``jpegQ`` (e.g. ``jpeg50``): saved as an 8-bit JPEG of quality Q
   and read back, as archives and web exports are; ``mirror``: flipped left to right, the
   left hands of the sets read as right hands.
+- ``phaseRC`` (e.g. ``phase12``): the film as stored, with R rows and C columns of its own edge
+  pixels added at the top and the left: every pixel the same, the hand moved by whole pixels,
+  so only the phase of the working image's grid against the film changes (its pixels average
+  other blocks of the film's). An ideal method's points move with the film exactly.
 - ``workN`` (e.g. ``work460``): the film as stored, read with a working image of N pixels on its
   long side (``MeasureParams.work_long_side``; default 512). The digits' mask, their widths
   and every window measured in widths then come out a little different, as they do on a film
@@ -65,8 +76,13 @@ from xrayjoints.measure import MeasureParams, measure
 
 MODES = (
     "none,shift,blur,rot5,rot-10,rot30,rot45,rot60,rot90,rot10film,rot-10rep,rot30rep,pad1.6,"
-    "pad1.6dark,pad1.6bright,half,lowcontrast,gamma,negative,grain,jpeg50,mirror"
+    "pad1.6dark,pad1.6bright,half,lowcontrast,gamma,negative,grain,jpeg50,mirror,phase11,phase23,"
+    "phase32"
 ).split(",")
+
+#: The transforms that only move the film (by a translation): their landmarks' offsets from the
+#: manual points are comparable with the film as stored's (the repeatability table).
+MOVES_ONLY = ("shift", "pad", "phase")
 
 
 def _border_level(px: np.ndarray) -> float:
@@ -166,6 +182,9 @@ def transform(
         px = cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE).astype(np.float32) / 255
     elif mode == "mirror":
         px, x = px[:, ::-1], w - 1 - x
+    elif mode.startswith("phase") and len(mode) == 7 and mode[5:].isdigit():
+        dy, dx = int(mode[5]), int(mode[6])
+        px, x, y = np.pad(px, ((dy, 0), (dx, 0)), mode="edge"), x + dx, y + dy
     else:
         raise ValueError(f"unknown transform {mode!r}")
     return np.ascontiguousarray(px, dtype=np.float32), x, y
@@ -214,9 +233,9 @@ def _one(job: tuple[str, str, str, str]) -> list[dict]:
         length = float(np.hypot(*(g.loc["TUFT", ["x", "y"]] - g.loc["MCP", ["x", "y"]])))
         d = det[det.finger == finger].set_index("landmark")
         for lm, r in g.iterrows():
-            err = np.nan
+            off = (np.nan, np.nan)
             if lm in d.index:
-                err = 100 * float(np.hypot(d.loc[lm, "x"] - r.x, d.loc[lm, "y"] - r.y)) / length
+                off = (float(d.loc[lm, "x"] - r.x), float(d.loc[lm, "y"] - r.y))
             rows.append(
                 {
                     "set": name,
@@ -224,10 +243,44 @@ def _one(job: tuple[str, str, str, str]) -> list[dict]:
                     "mode": mode,
                     "finger": finger,
                     "landmark": lm,
-                    "error_pct": err,
+                    "error_pct": 100 * float(np.hypot(*off)) / length,
+                    # (the detection's offset from the manual point, % of the length: compared
+                    # between copies that only move the film, by repeatability())
+                    "dx_pct": 100 * off[0] / length,
+                    "dy_pct": 100 * off[1] / length,
                 }
             )
     return rows
+
+
+def repeatability(df: pd.DataFrame) -> pd.DataFrame | None:
+    """How far the landmarks of each film-moving copy moved against the film as stored.
+
+    `df` has a row per landmark and mode (:func:`_one`'s). For each mode of
+    :data:`MOVES_ONLY`, the landmarks' offsets from the manual points are compared with the
+    ``none`` mode's: the share of the landmarks (found in either) that moved more than 1 % and
+    3 % of the finger's length, with a landmark found in one reading only counted as moved, and
+    the median move. None without ``none`` or such a mode.
+    """
+    ref = df[df["mode"] == "none"]
+    moved = [m for m in df["mode"].unique() if m.startswith(MOVES_ONLY)]
+    if ref.empty or not moved:
+        return None
+    keys = ["set", "image", "finger", "landmark"]
+    out = {}
+    for mode in moved:
+        j = ref.merge(df[df["mode"] == mode], on=keys, suffixes=("_a", "_b"))
+        found = j.dx_pct_a.notna() | j.dx_pct_b.notna()
+        j = j[found]
+        move = np.hypot(j.dx_pct_b - j.dx_pct_a, j.dy_pct_b - j.dy_pct_a)  # (NaN: in one only)
+        out[mode] = {
+            "landmarks": len(j),
+            "moved_1pct": float(((move > 1) | move.isna()).mean()),
+            "moved_3pct": float(((move > 3) | move.isna()).mean()),
+            "in_one_only": float(move.isna().mean()),
+            "median_move_pct": float(move.median()),
+        }
+    return pd.DataFrame(out).T
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -272,6 +325,14 @@ def main(argv: list[str] | None = None) -> int:
     ).unstack("set")
     print("share of manual landmarks (CMC left out); error in % of the finger's MCP->TUFT length")
     print(table.round(3).to_string())
+    rep = repeatability(df)
+    if rep is not None:
+        print()
+        print(
+            "repeatability against the film as stored: share of landmarks moved by more than 1 % "
+            "and 3 % of the finger's length (found in one reading only: moved)"
+        )
+        print(rep.round(3).to_string())
     return 0
 
 

@@ -63,6 +63,56 @@ def test_a_cropped_turn_leaves_no_fill_in_the_image():
     assert abs(tx[0] - (out.shape[1] - 1) / 2) < 1.5 and abs(ty[0] - (out.shape[0] - 1) / 2) < 1.5
 
 
+def test_a_phase_copy_holds_the_same_pixels_moved():
+    """``phaseRC`` adds R rows and C columns of edge pixels at the top and left: the film's
+    pixels are the same, moved by whole pixels, and so are its points."""
+    img = np.random.default_rng(3).random((20, 16)).astype(np.float32)
+    out, tx, ty = transform(img, np.array([5.0]), np.array([7.0]), "phase23")
+    assert out.shape == (22, 19)
+    np.testing.assert_array_equal(out[2:, 3:], img)
+    np.testing.assert_array_equal(out[0, 3:], img[0])
+    assert (tx.tolist(), ty.tolist()) == ([8.0], [9.0])
+
+
+def test_repeatability_counts_moves_against_the_film():
+    """A landmark moved by 2 % of its finger's length counts as moved over 1 % (not 3 %); one
+    found in a single reading counts as moved; modes that do not only move the film, and runs
+    without ``none``, give no table."""
+    import pandas as pd
+
+    from bench_robustness import repeatability
+
+    def rows(mode, offsets):
+        return [
+            {
+                "set": "s",
+                "image": "a",
+                "finger": "index",
+                "landmark": lm,
+                "mode": mode,
+                "dx_pct": dx,
+                "dy_pct": 0.0 if dx == dx else np.nan,
+            }
+            for lm, dx in zip(("MCP", "PIP", "DIP", "TUFT"), offsets, strict=True)
+        ]
+
+    df = pd.DataFrame(
+        rows("none", [0.5, 1.0, -0.2, np.nan])
+        + rows("phase11", [0.5, 3.0, 4.0, np.nan])  # PIP 2 %, DIP 4.2 %, TUFT in neither
+        + rows("rot5", [9.0, 9.0, 9.0, 9.0])
+    )
+    rep = repeatability(df)
+    assert list(rep.index) == ["phase11"]
+    r = rep.loc["phase11"]
+    assert r.landmarks == 3 and r.in_one_only == 0
+    assert abs(r.moved_1pct - 2 / 3) < 1e-9 and abs(r.moved_3pct - 1 / 3) < 1e-9
+    df.loc[(df["mode"] == "phase11") & (df.landmark == "MCP"), ["dx_pct", "dy_pct"]] = np.nan
+    r = repeatability(df).loc["phase11"]
+    assert abs(r.in_one_only - 1 / 3) < 1e-9 and abs(r.moved_3pct - 2 / 3) < 1e-9
+    assert repeatability(df[df["mode"] != "none"]) is None
+    assert repeatability(df[df["mode"] != "phase11"]) is None
+
+
 def test_unknown_transform_is_refused():
     with pytest.raises(ValueError, match="unknown transform"):
         transform(np.zeros((8, 8), np.float32), np.zeros(1), np.zeros(1), "swirl")
