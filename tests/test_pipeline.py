@@ -1317,7 +1317,10 @@ class TestJoints:
         more steeply where the TUFT's window starts (0.08 widths inside) than the rise onto
         the bone further in, and the TUFT was put at the window's start, 11 px from the skin
         (the bone's tip 45 px in). When the profile goes on rising from there up to that
-        rise, the rise is the tuft's; after a plateau (the pulp) the window's start stays."""
+        rise, the rise is the tuft's. After a plateau (the pulp) it is too: the window starts
+        where the skin's rise has ended (:data:`xrayjoints.joints.SKIN_RISE_END`; RSNA 1886's
+        thumb, its pulp thick and its edge soft, had its TUFT 0.07 widths inside the skin at
+        two phases of the working grid of four, 9 % of the finger's length off)."""
         from scipy.special import erf
 
         from xrayjoints.joints import TUFT_RAMP, smooth1d
@@ -1340,10 +1343,8 @@ class TestJoints:
             Profile(s, v, np.column_stack([s, np.zeros(n)])), "middle", 100.0, tip_index=70
         )
         assert found.positions["TIP"] == pytest.approx(50, abs=3)
-        if between == "ramp":  # (40 % of the way up the rise: a little distal to its steepest)
-            assert tuft - 12 < found.positions["TUFT"] <= tuft
-        else:
-            assert found.positions["TUFT"] < 62
+        # (40 % of the way up the rise: a little distal to its steepest)
+        assert tuft - 12 < found.positions["TUFT"] <= tuft
 
     def test_the_hands_length_prior_picks_the_mcp_it_gives(self):
         """With the TUFT-to-MCP distance the other fingers give, that MCP wins over a decoy."""
@@ -3229,6 +3230,33 @@ def test_real_thumb_tuft_shifted_half_a_pixel_stays_on_the_bone(real_data, monke
     off = np.hypot(*(thumb.loc["TUFT", ["x", "y"]] - manual.loc["TUFT", ["x", "y"]] - 0.5))
     skin = np.hypot(*(thumb.loc["TUFT", ["x", "y"]] - thumb.loc["TIP", ["x", "y"]]))
     assert (off < 10.0 and skin > 10.0) == rule  # (8 px off, 17 px from the TIP; 24 and 9)
+
+
+@pytest.mark.parametrize("rule", [True, False])
+def test_real_thumb_tuft_past_a_thick_pulps_soft_edge(real_data, monkeypatch, rule):
+    """RSNA 1886's thumb, its pulp thick and its skin's edge soft, moved by whole pixels (as
+    scripts/bench_robustness.py's ``phase11`` and ``phase23``: the same pixels, another phase
+    of the working grid): the skin's rise still went on where the TUFT's window starts, 0.08
+    widths inside the skin, more steeply than the faint rise onto the bone, and the TUFT was
+    put there (9.3 and 9.5 % of the finger's length off; 3.3 % as stored). The window now
+    starts where the skin's rise has ended (:data:`xrayjoints.joints.SKIN_RISE_END`)."""
+    import xrayjoints.joints as J
+    from xrayjoints.io import load_radiograph
+
+    if not rule:
+        monkeypatch.setattr(J, "SKIN_RISE_REACH", 0.0)
+    base = real_data / "rsna"
+    px = np.asarray(load_radiograph(base / "images" / "1886.png").pixels, np.float32)
+    manual = pd.read_csv(base / "landmarks.csv").query("image == '1886.png' and finger == 'thumb'")
+    manual = manual.set_index("landmark")
+    length = np.hypot(*(manual.loc["TUFT", ["x", "y"]] - manual.loc["MCP", ["x", "y"]]))
+    offs = []
+    for dy, dx in ((1, 1), (2, 3)):
+        moved = np.pad(px, ((dy, 0), (dx, 0)), mode="edge")
+        table = measure(Radiograph(moved, None, None, {})).landmarks_table("1886.png")
+        tuft = table.query("finger == 'thumb' and landmark == 'TUFT'")[["x", "y"]].to_numpy()[0]
+        offs.append(100 * np.hypot(*(tuft - (dx, dy) - manual.loc["TUFT", ["x", "y"]])) / length)
+    assert (max(offs) < 5.0) == rule, offs  # (2.8 and 3.1 %; 9.3 and 9.5 % without)
 
 
 @pytest.mark.parametrize("rule", [True, False])

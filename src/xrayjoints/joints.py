@@ -293,6 +293,11 @@ BRIGHT_BEYOND = 0.2
 #: distal phalanx's own line (:func:`tuft_on_bone_line`), where the skin's edge is often the
 #: steeper fall.
 TUFT_FROM_SKIN = 0.08
+#: ... and past the skin's rise: where the profile's slope has fallen below this share of its
+#: steepest at the skin, ...
+SKIN_RISE_END = 0.25
+#: ... at most this far (digit widths) inside the skin.
+SKIN_RISE_REACH = 0.2
 
 
 #: The rise onto the bone goes on from the TUFT window's start when the profile's slope stays
@@ -421,6 +426,13 @@ def locate_landmarks(
 
     # --- TUFT: the rise from soft tissue to bone, 0.08-0.6 widths proximal to the skin
     a, b = min(n - 2, i_skin + px(TUFT_FROM_SKIN)), min(n - 2, i_skin + px(0.6))
+    # ... and past the skin's own rise, where that is seen to end: a soft edge (a thick pulp,
+    # a rounded tip seen through more and more tissue) still rises there more steeply than a
+    # faint tuft further in. (A rise that runs on into the bone's leaves the start alone.)
+    reach = min(b, i_skin + px(SKIN_RISE_REACH))
+    done = np.flatnonzero(grad[a : reach + 1] < SKIN_RISE_END * grad[i_skin])
+    if len(done):
+        a += int(done[0])
     i_tuft = _tuft_rise(grad, i_skin, a, b)
     bone = _percentile(v[i_tuft : min(n, i_tuft + px(0.5))], 90) if i_tuft < n - 1 else soft
     # the tuft tapers to a point, so the bone ends early in the rise (40 % of the way)
