@@ -3391,18 +3391,23 @@ def test_real_thumb_beside_a_film_edge_turned(real_data, quarter):
         assert np.hypot(got.loc[lm, "x"] - x, got.loc[lm, "y"] - y) < 0.05 * length
 
 
-@pytest.mark.parametrize("rule", [True, False])
-def test_real_thumb_tuft_beyond_a_soft_skin_edge(real_data, monkeypatch, rule):
+@pytest.mark.parametrize("rules", ["both", "ramp", "rise", "neither"])
+def test_real_thumb_tuft_beyond_a_soft_skin_edge(real_data, monkeypatch, rules):
     """DHA 3229's thumb at a working size of 460 px: its skin's edge, soft, fell more steeply
     where the TUFT's window starts than the rise onto the bone further in, and the TUFT was put
     11 px inside the skin (6.6 % of the length off; at 512 px, 2.0 %). The rise onto the bone
-    goes on from the window's start, and the TUFT is now where it is at 512 px."""
+    goes on from the window's start (:data:`xrayjoints.joints.TUFT_RAMP`), and the TUFT is now
+    where it is at 512 px. The window's start past the skin's own rise
+    (:data:`xrayjoints.joints.SKIN_RISE_END`, added since) mends it as well, alone."""
     import xrayjoints.joints as J
     from xrayjoints.io import load_radiograph
 
     base = real_data / "dha"
-    if not rule:
+    rule = rules != "neither"
+    if rules in ("rise", "neither"):
         monkeypatch.setattr(J, "TUFT_RAMP", np.inf)
+    if rules in ("ramp", "neither"):
+        monkeypatch.setattr(J, "SKIN_RISE_REACH", 0.0)
     m = measure(load_radiograph(base / "images" / "3229.png"), MeasureParams(work_long_side=460))
     table = m.landmarks_table("3229.png").query("finger == 'thumb'").set_index("landmark")
     manual = pd.read_csv(base / "landmarks.csv")
