@@ -651,6 +651,73 @@ class TestAxes:
         single = find_tips(digit_mask(one, long_side=512))
         assert split_hands(single) == [single]
 
+    @pytest.mark.parametrize("rule", [True, False])
+    def test_a_marker_in_the_ground_is_no_digit(self, monkeypatch, rule):
+        """A lead marker's box, on its own in the ground beside the fingers, is no fingertip.
+
+        Hard phantoms 63007 and 63027: the box of an "R" marker was named index or little
+        finger, and every name round the hand moved by one.
+        """
+        import cv2
+
+        from xrayjoints import axes
+
+        img = self._silhouette(False)
+        cv2.rectangle(img, (50, 90), (100, 210), 0.5, -1)  # a marker's box, finger-wide
+        if not rule:  # without the rule, the box is a candidate: the test can fail
+            monkeypatch.setattr(axes, "_an_island", lambda *a: False)
+        hm = digit_mask(img, long_side=512)
+        box = np.array([150.0, 75.0]) * hm.scale  # (row, col)
+        near = [c for c in find_tips(hm) if np.hypot(*(c.tip - box)) < 60 * hm.scale]
+        assert bool(near) == (not rule)
+        fingers, side, _ = identify_fingers(find_tips(hm))
+        if rule:
+            assert set(fingers) == {"thumb", "index", "middle", "ring", "little"}
+            assert side == "left"
+
+    @pytest.mark.parametrize("around", ["ground", "tissue", "large", "cut"])
+    def test_an_island_has_the_ground_all_round_it(self, around):
+        """A small piece of the mask is an island only with the ground all round it."""
+        import cv2
+
+        from xrayjoints.axes import _an_island, _TipContext
+
+        work = np.full((200, 200), 0.1, np.float32)
+        mask = np.zeros((200, 200), np.uint8)
+        side = 60 if around == "large" else 20  # a large part: 9 squared widths
+        cv2.rectangle(mask, (90, 60), (90 + side - 1, 60 + side - 1), 1, -1)
+        work[mask > 0] = 0.6
+        if around == "tissue":  # the rest of a digit beyond the mask, as bright as tissue
+            work[60 + side : 60 + side + 30, 90 : 90 + side] = 0.45
+        _n, labels, stats, _ = cv2.connectedComponentsWithStats(mask)
+        ctx = _TipContext(
+            mask.astype(bool),
+            np.zeros_like(work),
+            work,
+            3,
+            0.1,
+            np.array([100.0, 100.0]),
+            labels,
+            stats[:, cv2.CC_STAT_AREA],
+        )
+        path = np.column_stack([np.arange(61.0, 60 + side - 1), np.full(side - 2, 100.0)])
+        found = _an_island(ctx, path, 20.0, around == "cut")
+        assert found == (around == "ground")
+
+    def test_a_marker_is_not_named_on_a_hard_phantom(self, monkeypatch):
+        """Hard phantom 63027: its "R" marker's box was the little finger, the little left out."""
+        from xrayjoints import axes
+
+        ph = make_phantom(63027, preset="hard")
+        rg = Radiograph(ph.pixels, ph.spacing_mm, None, {})
+        err, _ = _errors_mm(measure(rg), ph)
+        per = err[err.landmark != "CMC"].groupby("finger").error_mm.median()
+        assert set(per.index) == {"thumb", "index", "middle", "ring", "little"}
+        assert (per < 1.0).all(), per.to_dict()
+        monkeypatch.setattr(axes, "_an_island", lambda *a: False)  # the rule can be told
+        err, _ = _errors_mm(measure(rg), ph)
+        assert err[err.finger == "little"].error_mm.median() > 10.0
+
     def test_a_low_scoring_end_does_not_fill_a_missing_finger(self):
         """A carpal bone's or forearm's end (low score) is not taken for the missing little."""
         from dataclasses import replace

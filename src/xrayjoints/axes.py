@@ -184,6 +184,8 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
         _percentile(work, 5),
         centroid(mask),
     )
+    _n, ctx.labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8))
+    ctx.areas = stats[:, cv2.CC_STAT_AREA]
     cands: list[TipCandidate] = []
     for i, kind in enumerate(kinds):
         nodes = _path(sk, i)
@@ -212,7 +214,7 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
             if norm < 1e-6:
                 continue
             cand = _scored(ctx, tip, span / norm, width, tip_width, length, p)
-            if cand is not None:
+            if cand is not None and not _an_island(ctx, p, width, cand.cut):
                 cand.free = _free_length(vals, tip_width)
                 cands.append(cand)
     extra = _contour_tips(ctx, cands)
@@ -457,6 +459,8 @@ class _TipContext:
     band: int  # border band, pixels
     ground: float  # background level
     centre: np.ndarray  # the mask's centre of mass
+    labels: np.ndarray | None = None  # the mask's connected parts (8-connected)
+    areas: np.ndarray | None = None  # ... and their areas, pixels
 
 
 def _scored(
@@ -506,6 +510,50 @@ def _scored(
     return TipCandidate(
         tip, direction, width, length, path, score, cut=cut, tip_width=tip_width, framed=framed
     )
+
+
+def _an_island(ctx: _TipContext, path: np.ndarray, width: float, cut: bool) -> bool:
+    """Whether a candidate is a small piece of the mask with the ground all round it.
+
+    A digit runs on into the hand: round its piece of the mask lies its palm,
+    its metacarpal, or the rest of a digit whose mask broke at a joint space,
+    as bright as its tissue. A lead marker, a letter or a label on the film, in
+    the mask as a blob of its own, has the ground all round it. An island is a
+    part of the mask of at most :data:`ISLAND_AREA` squared widths (a finger's
+    own part is longer) whose rim, half a width wide, is dark: its 90th
+    percentile lies less than :data:`ISLAND_LEVEL` of the way from the ground to
+    the candidate's inside (half a width in from its tip, along its path). A
+    digit cut by the image border is never an island.
+    """
+    if cut or len(path) < 2 or ctx.labels is None or ctx.areas is None:
+        return False
+    h, w = ctx.labels.shape
+    r, c = np.round(path[0]).astype(int)
+    part = ctx.labels[min(max(r, 0), h - 1), min(max(c, 0), w - 1)]
+    if part == 0 or ctx.areas[part] > ISLAND_AREA * width * width:
+        return False
+    rows, cols = np.nonzero(ctx.labels == part)
+    pad = math.ceil(0.5 * width) + 1
+    r0, r1 = max(0, int(rows.min()) - pad), min(h, int(rows.max()) + pad + 1)
+    c0, c1 = max(0, int(cols.min()) - pad), min(w, int(cols.max()) + pad + 1)
+    own = (ctx.labels[r0:r1, c0:c1] == part).astype(np.uint8)
+    disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * pad - 1, 2 * pad - 1))
+    rim = (cv2.dilate(own, disk) > 0) & (own == 0)
+    if not rim.any():
+        return False
+    head = path[min(len(path) - 1, max(1, int(0.5 * width)))]
+    inside = float(sample_image(ctx.work, head[:1], head[1:])[0])
+    span = inside - ctx.ground
+    around = _percentile(ctx.work[r0:r1, c0:c1][rim], 90)
+    return span > 0 and around - ctx.ground < ISLAND_LEVEL * span
+
+
+#: A candidate whose mask piece has, round it, nothing brighter than this share of the way from
+#: the ground to its own inside is an island, no digit (:func:`_an_island`).
+ISLAND_LEVEL = 0.4
+#: ... when its part of the mask is no larger than this many squared widths (a marker's box is
+#: about 1.5; a finger's part, tip to web, 4 or more).
+ISLAND_AREA = 3.0
 
 
 #: Where, in digit widths beyond the skeleton's tip, a fingertip's background is looked for.
