@@ -698,7 +698,7 @@ class TestAxes:
             0.1,
             np.array([100.0, 100.0]),
             labels,
-            stats[:, cv2.CC_STAT_AREA],
+            stats,
         )
         path = np.column_stack([np.arange(61.0, 60 + side - 1), np.full(side - 2, 100.0)])
         found = _an_island(ctx, path, 20.0, around == "cut")
@@ -1975,7 +1975,79 @@ class TestJoints:
 
 class TestMeasure:
     #: issues about the whole image, which may name a digit in passing
-    IMAGE_CODES = frozenset({"inverted", "faint-soft-tissue", "two-hands", "side-mismatch"})
+    IMAGE_CODES = frozenset(
+        {"inverted", "faint-soft-tissue", "two-hands", "side-mismatch", "names-from-lengths"}
+    )
+
+    @staticmethod
+    def _hand_of_lengths(named: dict[str, str]) -> list:
+        """MCP and TUFT of a thumb and fingers of the usual lengths, each under the name given."""
+        from xrayjoints.anatomy import BONE_LENGTHS_MM
+        from xrayjoints.measure import Landmark
+
+        out = []
+        for k, (true, name) in enumerate(named.items()):
+            bones = ("P1", "P3") if true == "thumb" else ("P1", "P2", "P3")
+            length = 4.0 * sum(BONE_LENGTHS_MM[true][b][0] for b in bones)
+            x = 100.0 * k
+            out += [
+                Landmark(name, "MCP", x, 1000.0, 1.0),
+                Landmark(name, "TUFT", x, 1000 - length, 1.0),
+            ]
+        return out
+
+    @pytest.mark.parametrize(
+        "case", ["little-missing-named-index", "index-missing-named-little", "right", "five"]
+    )
+    def test_names_by_length_move_the_gap(self, case):
+        """A thumb and three fingers named with the gap in the wrong place are named again."""
+        from xrayjoints.measure import _names_by_length
+
+        true = {
+            "little-missing-named-index": ["index", "middle", "ring"],
+            "index-missing-named-little": ["middle", "ring", "little"],
+            "right": ["index", "middle", "ring"],
+            "five": ["index", "middle", "ring", "little"],
+        }[case]
+        named = {
+            "little-missing-named-index": ["middle", "ring", "little"],
+            "index-missing-named-little": ["index", "middle", "ring"],
+            "right": ["index", "middle", "ring"],
+            "five": ["index", "middle", "ring", "little"],
+        }[case]
+        cands = {"thumb": object(), **{n: object() for n in named}}
+        lms = self._hand_of_lengths({"thumb": "thumb", **dict(zip(true, named, strict=True))})
+        got = _names_by_length(cands, lms)
+        if case in ("right", "five"):
+            assert got is None
+        else:
+            # the same digits in the same order round the hand, under their true names
+            assert list(got) == ["thumb", *true]
+            assert [got[n] for n in true] == [cands[n] for n in named]
+
+    @pytest.mark.parametrize("rule", [True, False])
+    def test_a_gap_in_the_wrong_place_is_mended_on_a_hard_phantom(self, monkeypatch, rule):
+        """Hard phantom 63091: its little finger hidden, the ring was taken as missing.
+
+        The ring was named little (26 mm off); the fingers' lengths put the gap after the
+        ring, and every digit is then within a millimetre.
+        """
+        from xrayjoints import measure as M
+
+        if not rule:  # without the rule, the names stay one off: the test can fail
+            monkeypatch.setattr(M, "_names_by_length", lambda *a: None)
+        ph = make_phantom(63091, preset="hard")
+        m = measure(Radiograph(ph.pixels, ph.spacing_mm, None, {}))
+        err, _ = _errors_mm(m, ph)
+        per = err[err.landmark != "CMC"].groupby("finger").error_mm.median()
+        renamed = [i for i in m.issues if i.code == "names-from-lengths"]
+        if rule:
+            assert set(per.index) == {"thumb", "index", "middle", "ring"}
+            assert (per < 1.0).all(), per.to_dict()
+            assert len(renamed) == 1 and renamed[0].finger is None
+        else:
+            assert not renamed
+            assert per.max() > 10.0
 
     @pytest.mark.parametrize(
         ("message", "finger"),

@@ -185,7 +185,7 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
         centroid(mask),
     )
     _n, ctx.labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8))
-    ctx.areas = stats[:, cv2.CC_STAT_AREA]
+    ctx.parts = stats
     cands: list[TipCandidate] = []
     for i, kind in enumerate(kinds):
         nodes = _path(sk, i)
@@ -460,7 +460,7 @@ class _TipContext:
     ground: float  # background level
     centre: np.ndarray  # the mask's centre of mass
     labels: np.ndarray | None = None  # the mask's connected parts (8-connected)
-    areas: np.ndarray | None = None  # ... and their areas, pixels
+    parts: np.ndarray | None = None  # ... and their boxes and areas (OpenCV's stats)
 
 
 def _scored(
@@ -525,17 +525,17 @@ def _an_island(ctx: _TipContext, path: np.ndarray, width: float, cut: bool) -> b
     the candidate's inside (half a width in from its tip, along its path). A
     digit cut by the image border is never an island.
     """
-    if cut or len(path) < 2 or ctx.labels is None or ctx.areas is None:
+    if cut or len(path) < 2 or ctx.labels is None or ctx.parts is None:
         return False
     h, w = ctx.labels.shape
     r, c = np.round(path[0]).astype(int)
     part = ctx.labels[min(max(r, 0), h - 1), min(max(c, 0), w - 1)]
-    if part == 0 or ctx.areas[part] > ISLAND_AREA * width * width:
+    if part == 0 or ctx.parts[part, cv2.CC_STAT_AREA] > ISLAND_AREA * width * width:
         return False
-    rows, cols = np.nonzero(ctx.labels == part)
+    left, top, across, down = ctx.parts[part, :4]
     pad = math.ceil(0.5 * width) + 1
-    r0, r1 = max(0, int(rows.min()) - pad), min(h, int(rows.max()) + pad + 1)
-    c0, c1 = max(0, int(cols.min()) - pad), min(w, int(cols.max()) + pad + 1)
+    r0, r1 = max(0, top - pad), min(h, top + down + pad)
+    c0, c1 = max(0, left - pad), min(w, left + across + pad)
     own = (ctx.labels[r0:r1, c0:c1] == part).astype(np.uint8)
     disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * pad - 1, 2 * pad - 1))
     rim = (cv2.dilate(own, disk) > 0) & (own == 0)

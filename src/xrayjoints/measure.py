@@ -11,7 +11,8 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Collection
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from itertools import combinations
 from typing import Any
 
 import cv2
@@ -796,6 +797,38 @@ def _measure_once(
         result.issues.append(
             Issue("warning", "uncertain-identity", "which finger is which is uncertain")
         )
+    fresh = replace(result, issues=list(result.issues), meta=dict(result.meta), axes={})
+    named = _measure_named(result, pixels, hm, fingers, conf, params)
+    renamed = _names_by_length(fingers, named.landmarks)
+    if renamed is not None:
+        # a thumb and three fingers whose lengths say the gap lies elsewhere: measured again
+        # with those names, and kept when its lengths then agree clearly better
+        again = _measure_named(fresh, pixels, hm, renamed, conf, params)
+        before, after = _length_spread(named.landmarks), _length_spread(again.landmarks)
+        if before is not None and after is not None and after < before - RENAME_GAIN:
+            missing = next(f for f in FINGERS if f not in renamed)
+            again.issues.append(
+                Issue(
+                    "warning",
+                    "names-from-lengths",
+                    f"the fingers were named by their lengths: the {missing} is taken as the "
+                    f"missing one (their tips alone said the "
+                    f"{next(f for f in FINGERS if f not in fingers)}); check the overlay",
+                )
+            )
+            return again
+    return named
+
+
+def _measure_named(
+    result: Measurement,
+    pixels: np.ndarray,
+    hm: HandMask,
+    fingers: dict[str, TipCandidate],
+    conf: float,
+    params: MeasureParams,
+) -> Measurement:
+    """Measure the named digits into `result` (its issues so far kept): axes, joints, CMC."""
     # a digit's mask can be partly lost (touching neighbours, faint soft tissue): check each
     # width against the hand's other digits and the usual width ratios between digits
     expected = {f: DIGIT_WIDTH_MM[f][0] / DIGIT_WIDTH_MM["index"][0] for f in FINGERS}
@@ -889,6 +922,59 @@ def _measure_once(
     result.landmarks = [lm for finger in marks for lm in marks[finger]]
     result.issues += _odd_lengths(result.landmarks) + _off_line(result.landmarks)
     return result
+
+
+def _length_spread(landmarks: list[Landmark]) -> float | None:
+    """How far the digits' lengths disagree: the largest |log| of one's over their median.
+
+    Each digit's MCP->TUFT length over its usual share of the index's
+    (:func:`_index_lengths`, the thumb included); None with fewer than three.
+    """
+    v, thumb = _index_lengths(landmarks)
+    u = [*v.values(), *([thumb] if thumb else [])]
+    if len(u) < 3:
+        return None
+    mid = float(np.median(u))
+    return max(abs(math.log(x / mid)) for x in u)
+
+
+def _names_by_length(
+    fingers: dict[str, TipCandidate], landmarks: list[Landmark]
+) -> dict[str, TipCandidate] | None:
+    """Other names for a thumb and three fingers, when their measured lengths ask for them.
+
+    With one finger missing, which one it is comes from the tips' spacing round
+    the hand (:func:`xrayjoints.axes.identify_fingers`), and a hand turned or
+    spread unevenly can put that gap in the wrong place: every name past it is
+    then one off. The fingers' lengths tell too: a little finger is about 0.8 of
+    the ring's, a middle finger the longest. When the lengths as named disagree
+    (:func:`_length_spread` above ``log`` :data:`ODD_WARN`) and the same three
+    digits, in the same order round the hand, named with another gap agree better
+    by :data:`RENAME_GAIN`, those names are returned (None otherwise).
+    """
+    named = [f for f in FINGERS[1:] if f in fingers]
+    if "thumb" not in fingers or len(named) != 3:
+        return None
+    now = _length_spread(landmarks)
+    if now is None or now <= math.log(ODD_WARN):
+        return None
+    best, best_spread = None, now - RENAME_GAIN
+    for names in combinations(FINGERS[1:], 3):
+        if list(names) == named:
+            continue
+        to = dict(zip(named, names, strict=True))
+        moved = [replace(lm, finger=to.get(lm.finger, lm.finger)) for lm in landmarks]
+        spread = _length_spread(moved)
+        if spread is not None and spread < best_spread:
+            best, best_spread = names, spread
+    if best is None:
+        return None
+    return {"thumb": fingers["thumb"], **{n: fingers[f] for f, n in zip(named, best, strict=True)}}
+
+
+#: Other names for a thumb and three fingers must make their lengths agree this much better
+#: (in |log| of the worst digit's length over the median: 0.05, about 5 %).
+RENAME_GAIN = 0.05
 
 
 #: A finger whose MCP->TUFT length is this many times longer or shorter than the hand's other
