@@ -1997,28 +1997,22 @@ class TestMeasure:
         return out
 
     @pytest.mark.parametrize(
-        "case", ["little-missing-named-index", "index-missing-named-little", "right", "five"]
+        ("true", "named"),
+        [
+            (("index", "middle", "ring"), ("middle", "ring", "little")),  # little missing
+            (("middle", "ring", "little"), ("index", "middle", "ring")),  # index missing
+            (("index", "middle", "ring"), ("index", "middle", "ring")),  # named right
+            (("index", "middle", "ring", "little"),) * 2,  # all five
+        ],
     )
-    def test_names_by_length_move_the_gap(self, case):
+    def test_names_by_length_move_the_gap(self, true, named):
         """A thumb and three fingers named with the gap in the wrong place are named again."""
         from xrayjoints.measure import _names_by_length
 
-        true = {
-            "little-missing-named-index": ["index", "middle", "ring"],
-            "index-missing-named-little": ["middle", "ring", "little"],
-            "right": ["index", "middle", "ring"],
-            "five": ["index", "middle", "ring", "little"],
-        }[case]
-        named = {
-            "little-missing-named-index": ["middle", "ring", "little"],
-            "index-missing-named-little": ["index", "middle", "ring"],
-            "right": ["index", "middle", "ring"],
-            "five": ["index", "middle", "ring", "little"],
-        }[case]
         cands = {"thumb": object(), **{n: object() for n in named}}
         lms = self._hand_of_lengths({"thumb": "thumb", **dict(zip(true, named, strict=True))})
         got = _names_by_length(cands, lms)
-        if case in ("right", "five"):
+        if true == named:
             assert got is None
         else:
             # the same digits in the same order round the hand, under their true names
