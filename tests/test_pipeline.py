@@ -453,6 +453,27 @@ class TestFilmTilt:
     def _turned(film: np.ndarray, angle: float, fill: float) -> tuple[np.ndarray, np.ndarray]:
         return _turn(film, angle, fill, margin=40)
 
+    @given(st.integers(0, 10_000), st.integers(1, 6))
+    @settings(max_examples=60, deadline=None)
+    def test_outline_points_bound_the_mask_as_all_its_pixels_do(self, seed, parts):
+        """OpenCV's smallest rectangle and convex hull of a mask's outlines are those of all
+        of its pixels (random blobs, with holes and several parts)."""
+        from xrayjoints.hand import _outline_points
+
+        rng = np.random.default_rng(seed)
+        mask = np.zeros((120, 150), np.uint8)
+        for _ in range(parts):
+            c = (int(rng.integers(10, 140)), int(rng.integers(10, 110)))
+            axes = (int(rng.integers(3, 40)), int(rng.integers(3, 40)))
+            cv2.ellipse(mask, c, axes, float(rng.uniform(0, 180)), 0, 360, 1, -1)
+        mask[rng.random(mask.shape) < 0.05] = 0  # pinholes
+        every = cv2.findNonZero(mask)
+        outline = _outline_points(mask.astype(bool))
+        assert len(outline) <= len(every)
+        assert cv2.minAreaRect(outline) == cv2.minAreaRect(every)
+        hull = cv2.contourArea(cv2.convexHull(outline))
+        assert hull == pytest.approx(cv2.contourArea(cv2.convexHull(every)))
+
     @given(
         st.integers(0, 1000),
         st.one_of(st.floats(-40, -3.5), st.floats(3.5, 40)),

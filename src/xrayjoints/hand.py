@@ -154,7 +154,7 @@ def film_region(work: npt.NDArray[np.floating]) -> npt.NDArray[np.bool_] | None:
     if found is None:
         return None
     part, area = found
-    hull = cv2.convexHull(cv2.findNonZero(part.astype(np.uint8)))
+    hull = cv2.convexHull(_outline_points(part))
     film = np.zeros(work.shape, np.uint8)
     cv2.fillPoly(film, [hull], 1)
     if float(area) / max(float(film.sum()), 1.0) < FILM_SOLIDITY:
@@ -335,6 +335,25 @@ TILT_MIN = 3.0
 TILT_FILL = 0.9
 
 
+def _outline_points(mask: npt.NDArray[np.bool_]) -> np.ndarray:
+    """The pixels on the outer outlines of a mask's parts, as ``cv2.findNonZero`` gives points.
+
+    Their convex hull, and so their smallest enclosing rectangle, is that of all the mask's
+    pixels (every other pixel lies inside an outline), from a few thousand points instead
+    of a film's hundreds of thousands.
+
+    Examples
+    --------
+    >>> m = np.zeros((40, 50), bool)
+    >>> m[5:30, 10:45] = True
+    >>> m[12:20, 20:30] = False  # a hole: inside the outline all the same
+    >>> cv2.minAreaRect(_outline_points(m)) == cv2.minAreaRect(cv2.findNonZero(m.astype(np.uint8)))
+    True
+    """
+    contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    return np.concatenate(contours) if contours else np.zeros((0, 1, 2), np.int32)
+
+
 def film_tilt(
     pixels: npt.NDArray[np.floating],
 ) -> tuple[tuple[float, float], tuple[float, float], float] | None:
@@ -383,7 +402,7 @@ def film_tilt(
     found = _inside_surround(np.abs(sub - level) <= tol, 0.02)
     if found is None:
         return None
-    pts = cv2.findNonZero(found[0].astype(np.uint8))
+    pts = _outline_points(found[0])
     (cx, cy), (rw, rh), angle = cv2.minAreaRect(pts)
     if cv2.contourArea(cv2.convexHull(pts)) < TILT_FILL * rw * rh:
         return None  # (not a rectangle: a hand's outline, a film cut by the image's edge)
