@@ -470,7 +470,9 @@ class TestFilmTilt:
         every = cv2.findNonZero(mask)
         outline = _outline_points(mask.astype(bool))
         assert len(outline) <= len(every)
-        assert cv2.minAreaRect(outline) == cv2.minAreaRect(every)
+        # (the same rectangle, to float32 rounding: its corners, in any order)
+        corners = [np.sort(cv2.boxPoints(cv2.minAreaRect(p)), axis=0) for p in (outline, every)]
+        assert np.allclose(corners[0], corners[1], atol=1e-3)
         hull = cv2.contourArea(cv2.convexHull(outline))
         assert hull == pytest.approx(cv2.contourArea(cv2.convexHull(every)))
 
@@ -2063,6 +2065,44 @@ class TestMeasure:
         else:
             assert not renamed
             assert per.max() > 10.0
+
+    @pytest.mark.parametrize(
+        "codes",
+        [
+            ("tip-in-tissue", "implausible-length"),
+            ("tip-in-tissue", "length-from-hand"),
+            ("tip-in-tissue",),
+            ("implausible-length",),
+        ],
+    )
+    def test_a_finger_in_tissue_and_of_odd_length_is_rejected(self, codes):
+        """Both doubts together drop the finger's landmarks and axis; either alone does not."""
+        from xrayjoints.measure import Issue, Landmark, Measurement, _reject_misplaced
+
+        m = Measurement(
+            landmarks=[Landmark(f, "MCP", 1.0, 2.0, 1.0) for f in ("ring", "little")],
+            issues=[Issue("warning", c, f"the little's {c}") for c in codes],
+            axes={"ring": None, "little": None},
+        )
+        _reject_misplaced(m)
+        rejected = len(codes) == 2
+        assert [lm.finger for lm in m.landmarks] == (["ring"] if rejected else ["ring", "little"])
+        assert ("little" in m.axes) == (not rejected)
+        mine = [i for i in m.issues if i.code == "finger-rejected"]
+        assert len(mine) == int(rejected)
+        if rejected:
+            assert mine[0].finger == "little"
+
+    def test_a_touching_pairs_fork_is_not_reported_as_a_finger(self):
+        """Hard phantom 63059: ring and little touch along their length; the little's own tip
+        is not found, and the pair's fork, in tissue, was measured as the little (63 mm off)."""
+        ph = make_phantom(63059, preset="hard")
+        m = measure(Radiograph(ph.pixels, ph.spacing_mm, None, {}))
+        err, _ = _errors_mm(m, ph)
+        per = err[err.landmark != "CMC"].groupby("finger").error_mm.median()
+        assert set(per.index) == {"thumb", "index", "middle", "ring"}
+        assert (per < 1.0).all(), per.to_dict()
+        assert [i.finger for i in m.issues if i.code == "finger-rejected"] == ["little"]
 
     @pytest.mark.parametrize(
         ("message", "finger"),

@@ -317,6 +317,7 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
     skew = _skewness(pixels)  # (once: every reading below asks for it)
     result = _measure_readings(radiograph, pixels, params, skew)
     result.issues += _tips_in_tissue(result, pixels)
+    _reject_misplaced(result)
     result.issues += _partial_reading(result)
     result.issues += _doubtful_hand(result)
     if meta:
@@ -387,7 +388,7 @@ def _partial_reading(m: Measurement) -> list[Issue]:
     this flagged 6 fingers, 4 of them more than 15 % off, 3 of those with no other
     warning (DHA 5245 turned 30 and 60 degrees); those copies now read right.
     """
-    failed = _digits_with(m, {"finger-missing", "joints-not-found"})
+    failed = _digits_with(m, {"finger-missing", "joints-not-found", "finger-rejected"})
     weak = failed | _digits_with(m, {"faint-joints"})
     if len(weak) < PARTIAL_FAILED:
         return []
@@ -728,6 +729,36 @@ def _tips_in_tissue(m: Measurement, pixels: np.ndarray) -> list[Issue]:
                 )
             )
     return out
+
+
+def _reject_misplaced(m: Measurement) -> None:
+    """Drop the landmarks of each finger whose tip lies in tissue and whose length is odd.
+
+    Either doubt alone is common on a correct finger: a ``tip-in-tissue`` finger
+    may end beside a neighbour's tip or under a marker, an odd length
+    (``implausible-length``, or ``length-from-hand`` where the joints were chosen again
+    to fit the hand) may be a joint missed. Both together are another thing taken for
+    the finger: the stem or fork of two fingers that touch along their length, whose
+    second tip was never found. On hard phantoms of seeds 63000-63199, 13000, 31000
+    and 32000, all 9 such fingers lie 13-81 mm off (median), against 16 of 16 correct
+    fingers with ``tip-in-tissue`` alone; on the robustness copies of the 23 real films
+    no finger carries both. The finger is reported with a ``finger-rejected`` warning
+    instead (its axis left out of the overlay too), so that no wrong J enters the
+    statistics.
+    """
+    odd = _digits_with(m, {"implausible-length", "length-from-hand"})
+    for finger in sorted(_digits_with(m, {"tip-in-tissue"}) & odd, key=FINGERS.index):
+        m.landmarks = [lm for lm in m.landmarks if lm.finger != finger]
+        m.axes.pop(finger, None)
+        m.issues.append(
+            Issue(
+                "warning",
+                "finger-rejected",
+                f"the {finger}'s tip lies inside the hand and its length disagrees with the "
+                "hand's (two fingers touching along their length, or something else taken "
+                "for it): it is not reported",
+            )
+        )
 
 
 def _measure_once(
