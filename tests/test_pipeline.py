@@ -2066,6 +2066,26 @@ class TestMeasure:
             assert not renamed
             assert per.max() > 10.0
 
+    @pytest.mark.parametrize("rule", [True, False])
+    def test_names_that_leave_the_lengths_odd_are_not_kept(self, monkeypatch, rule):
+        """Hard phantom 64081: other names made its lengths less wrong, not right.
+
+        Kept, that reading put a 50 mm error on the middle finger and displaced the
+        log-scale reading, in which every digit found is right.
+        """
+        from xrayjoints import measure as M
+
+        if not rule:  # kept whenever the lengths agree better: the test can fail
+            better = lambda a, b: M._length_spread(b) < M._length_spread(a) - M.RENAME_GAIN  # noqa: E731
+            monkeypatch.setattr(M, "_renamed_agree", better)
+        ph = make_phantom(64081, preset="hard")
+        m = measure(Radiograph(ph.pixels, ph.spacing_mm, None, {}))
+        err, _ = _errors_mm(m, ph)
+        per = err[err.landmark != "CMC"].groupby("finger").error_mm.median()
+        renamed = any(i.code == "names-from-lengths" for i in m.issues)
+        assert renamed == (not rule)
+        assert (per.max() < 1.0) == rule, per.to_dict()
+
     @pytest.mark.parametrize(
         "codes",
         [

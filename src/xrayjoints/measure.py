@@ -833,10 +833,10 @@ def _measure_once(
     renamed = _names_by_length(fingers, named.landmarks)
     if renamed is not None:
         # a thumb and three fingers whose lengths say the gap lies elsewhere: measured again
-        # with those names, and kept when its lengths then agree clearly better
+        # with those names, and kept when its lengths then agree (none as odd as an
+        # implausible-length's), and clearly better than before
         again = _measure_named(fresh, pixels, hm, renamed, conf, params)
-        before, after = _length_spread(named.landmarks), _length_spread(again.landmarks)
-        if before is not None and after is not None and after < before - RENAME_GAIN:
+        if _renamed_agree(named.landmarks, again.landmarks):
             missing = next(f for f in FINGERS if f not in renamed)
             again.issues.append(
                 Issue(
@@ -1001,6 +1001,21 @@ def _names_by_length(
     if best is None:
         return None
     return {"thumb": fingers["thumb"], **{n: fingers[f] for f, n in zip(named, best, strict=True)}}
+
+
+def _renamed_agree(before: list[Landmark], after: list[Landmark]) -> bool:
+    """Whether a hand measured under other names (`after`) is kept over its first reading.
+
+    Its lengths must then agree (:func:`_length_spread` within ``log`` :data:`ODD_WARN`:
+    no digit as odd as an ``implausible-length`` one), and by :data:`RENAME_GAIN` better
+    than `before`'s. (Hard phantom 64081: names that only made the lengths less wrong put
+    a 50 mm error on its middle finger, and that reading, with fewer doubts, displaced
+    the log-scale one, which was right.)
+    """
+    was, now = _length_spread(before), _length_spread(after)
+    if was is None or now is None:
+        return False
+    return now <= math.log(ODD_WARN) and now < was - RENAME_GAIN
 
 
 #: Other names for a thumb and three fingers must make their lengths agree this much better
