@@ -176,6 +176,7 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
             kinds = branch_types(sk)
     degrees = sk.degrees
     work = cv2.GaussianBlur(hm.work, (0, 0), 2.0)
+    _n, labels, parts, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8))
     ctx = _TipContext(
         mask,
         dist,
@@ -183,9 +184,9 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
         border_band(mask.shape),
         _percentile(work, 5),
         centroid(mask),
+        labels,
+        parts,
     )
-    _n, ctx.labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8))
-    ctx.parts = stats
     cands: list[TipCandidate] = []
     for i, kind in enumerate(kinds):
         nodes = _path(sk, i)
@@ -459,8 +460,8 @@ class _TipContext:
     band: int  # border band, pixels
     ground: float  # background level
     centre: np.ndarray  # the mask's centre of mass
-    labels: np.ndarray | None = None  # the mask's connected parts (8-connected)
-    parts: np.ndarray | None = None  # ... and their boxes and areas (OpenCV's stats)
+    labels: np.ndarray  # the mask's connected parts (8-connected)
+    parts: np.ndarray  # ... and their boxes and areas (OpenCV's stats)
 
 
 def _scored(
@@ -525,7 +526,7 @@ def _an_island(ctx: _TipContext, path: np.ndarray, width: float, cut: bool) -> b
     the candidate's inside (half a width in from its tip, along its path). A
     digit cut by the image border is never an island.
     """
-    if cut or len(path) < 2 or ctx.labels is None or ctx.parts is None:
+    if cut or len(path) < 2:
         return False
     h, w = ctx.labels.shape
     r, c = np.round(path[0]).astype(int)

@@ -338,9 +338,9 @@ TILT_FILL = 0.9
 def _outline_points(mask: npt.NDArray[np.bool_]) -> np.ndarray:
     """The pixels on the outer outlines of a mask's parts, as ``cv2.findNonZero`` gives points.
 
-    Their convex hull, and so their smallest enclosing rectangle, is that of all the mask's
-    pixels (every other pixel lies inside an outline), from a few thousand points instead
-    of a film's hundreds of thousands.
+    Their convex hull, and so their smallest enclosing rectangle (to float32 rounding), is
+    that of all the mask's pixels (every other pixel lies inside an outline), from a few
+    thousand points instead of a film's hundreds of thousands.
 
     Examples
     --------
