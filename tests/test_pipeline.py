@@ -59,6 +59,46 @@ class TestHand:
         assert img.shape == (500, 200)
         assert scale == pytest.approx(0.5)
 
+    @given(st.integers(600, 2600), st.integers(300, 2600), st.integers(0, 1000))
+    @settings(max_examples=25, deadline=None)
+    def test_to_work_is_opencvs_area_resize_to_within_an_input_pixel(self, rows, cols, seed):
+        """The two-step resize (a whole factor first) gives the shape of one
+        ``cv2.resize(INTER_AREA)`` by the scale, its values on a smooth image, and on a
+        ramp each working pixel's place to within an input pixel."""
+        long_side = 512
+        scale = min(1.0, long_side / max(rows, cols))
+        yy, xx = np.mgrid[0:rows, 0:cols].astype(np.float32)
+        rng = np.random.default_rng(seed)
+        smooth = np.sin(xx / rng.uniform(40, 90)) * np.cos(yy / rng.uniform(40, 90))
+        for img, tol in ((xx, 1.0), (yy, 1.0), (smooth, 0.02)):
+            got, s = to_work(img, long_side)
+            want = cv2.resize(img, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+            assert s == scale and got.shape == want.shape and got.dtype == np.float32
+            inner = (slice(1, -1), slice(1, -1))  # (a whole factor may leave out the last rows)
+            assert np.abs(got[inner] - want[inner]).max() <= tol
+
+    @given(st.integers(0, 10_000), st.sampled_from([4, 8]), st.booleans())
+    @settings(max_examples=60, deadline=None)
+    def test_components_are_opencvs_with_stats(self, seed, connectivity, boxes):
+        """Labels, areas and boxes as ``cv2.connectedComponentsWithStats`` gives them."""
+        from xrayjoints.hand import components
+
+        rng = np.random.default_rng(seed)
+        mask = rng.random((int(rng.integers(1, 90)), int(rng.integers(1, 90)))) < rng.uniform(
+            0.05, 0.7
+        )
+        n, labels, stats = components(mask, connectivity, boxes=boxes)
+        n_cv, labels_cv, stats_cv, _ = cv2.connectedComponentsWithStats(
+            mask.astype(np.uint8), connectivity=connectivity
+        )
+        assert n == n_cv
+        np.testing.assert_array_equal(labels, labels_cv)
+        np.testing.assert_array_equal(stats[:, cv2.CC_STAT_AREA], stats_cv[:, cv2.CC_STAT_AREA])
+        if boxes:
+            np.testing.assert_array_equal(stats[1:, :4], stats_cv[1:, :4])
+        else:
+            assert (stats[:, :4] == -1).all()
+
     def test_mask_covers_fingertips_not_background(self, phantom):
         hm = digit_mask(phantom.pixels)
         tips = phantom.landmarks[phantom.landmarks.landmark == "TUFT"]

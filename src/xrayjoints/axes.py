@@ -33,7 +33,7 @@ import numpy.typing as npt
 from scipy import ndimage as ndi
 
 from .anatomy import FINGERS
-from .hand import HandMask, _median, _percentile, border_band
+from .hand import HandMask, _median, _percentile, border_band, components
 from .joints import (
     BONE_SEARCH,
     SKIN_LEVEL,
@@ -176,7 +176,7 @@ def find_tips(hm: HandMask) -> list[TipCandidate]:
             kinds = branch_types(sk)
     degrees = sk.degrees
     work = cv2.GaussianBlur(hm.work, (0, 0), 2.0)
-    _n, labels, parts, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8))
+    _n, labels, parts = components(mask, boxes=True)
     ctx = _TipContext(
         mask,
         dist,

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 import numpy.typing as npt
+from scipy import ndimage as ndi
 from skimage.filters import threshold_otsu
 
 __all__ = [
@@ -95,14 +96,75 @@ def to_work(
     """
     scale = min(1.0, long_side / max(pixels.shape))
     img = np.asarray(pixels, dtype=np.float32)
-    if scale < 1.0:
-        img = cv2.resize(img, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+    if scale >= 1.0:
+        return img, scale
+    h, w = img.shape[:2]
+    size = (round(w * scale), round(h * scale))  # (what one resize by `scale` gives)
+    # OpenCV's area averaging by a whole factor is many times faster than by a fraction:
+    # halve the image first while it stays at least twice the working size, then take the
+    # rest. The working pixels keep their places to within an input pixel.
+    k = int(1.0 / (2.0 * scale))
+    if k >= 2:
+        img = cv2.resize(
+            img[: h // k * k, : w // k * k], (w // k, h // k), interpolation=cv2.INTER_AREA
+        )
+    rest = scale * max(k, 1)
+    img = cv2.resize(img, None, fx=rest, fy=rest, interpolation=cv2.INTER_AREA)
+    img = img[: size[1], : size[0]]
+    if img.shape[:2] != size[::-1]:  # (a whole factor left out the last rows or columns)
+        dh, dw = size[1] - img.shape[0], size[0] - img.shape[1]
+        img = cv2.copyMakeBorder(img, 0, dh, 0, dw, cv2.BORDER_REPLICATE)
     return img, scale
 
 
 def border_band(shape: tuple[int, ...]) -> int:
     """Width of the band along the image border that the digits' mask leaves empty."""
     return max(2, round(0.015 * max(shape)))
+
+
+def components(
+    mask: npt.NDArray[np.bool_] | npt.NDArray[np.uint8],
+    connectivity: int = 8,
+    *,
+    boxes: bool = False,
+) -> tuple[int, npt.NDArray[np.int32], npt.NDArray[np.int32]]:
+    """The connected parts of a mask, with their areas (and boxes), in OpenCV's layout.
+
+    What ``cv2.connectedComponentsWithStats`` returns, without the centroids, in
+    about half its time: its statistics cost more than the labelling itself.
+
+    Parameters
+    ----------
+    mask : ndarray of bool or uint8, shape (M, N)
+    connectivity : {4, 8}, optional
+    boxes : bool, optional
+        Fill in the parts' bounding boxes too.
+
+    Returns
+    -------
+    n : int
+        Number of labels, the background (label 0) included.
+    labels : ndarray of int32, shape (M, N)
+        OpenCV's labels (``cv2.connectedComponents``).
+    stats : ndarray of int32, shape (n, 5)
+        Rows indexed by label, columns ``cv2.CC_STAT_LEFT``, ``TOP``, ``WIDTH``,
+        ``HEIGHT`` and ``AREA``. The box columns are -1 without `boxes`, and for
+        the background always.
+    """
+    n, labels = cv2.connectedComponents(mask.astype(np.uint8), connectivity=connectivity)
+    stats = np.full((n, 5), -1, np.int32)
+    stats[:, cv2.CC_STAT_AREA] = np.bincount(labels.ravel(), minlength=n)
+    if boxes:
+        for i, box in enumerate(ndi.find_objects(labels), start=1):
+            if box is not None:
+                rows, cols = box
+                stats[i, :4] = (
+                    cols.start,
+                    rows.start,
+                    cols.stop - cols.start,
+                    rows.stop - rows.start,
+                )
+    return n, labels, stats
 
 
 def _border(a: np.ndarray) -> np.ndarray:
@@ -123,9 +185,7 @@ def _inside_surround(
     surround = np.isin(lab, touching[touching > 0])
     if surround.mean() < least:
         return None
-    n_lab, lab, stats, _ = cv2.connectedComponentsWithStats(
-        (~surround).astype(np.uint8), connectivity=4
-    )
+    n_lab, lab, stats = components(~surround, connectivity=4)
     if n_lab < 2:
         return None
     big = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
@@ -456,7 +516,7 @@ def corner_blobs(
     its hand.
     """
     out = np.zeros(mask.shape, bool)
-    n_lab, lab, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    n_lab, lab, stats = components(mask)
     if n_lab < 3:
         return out
     near = np.zeros(mask.shape, np.uint8)
@@ -890,7 +950,7 @@ def _masked(
     # components that do not reach the image border (a bright film frame round the
     # whole image must not turn the background into a "hole")
     inv = (1 - mask).astype(np.uint8)
-    _n_lab, lab, stats, _ = cv2.connectedComponentsWithStats(inv, connectivity=4)
+    _n_lab, lab, stats = components(inv, connectivity=4)
     border = np.unique(_border(lab))
     small = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] < 0.02 * mask.size)
     holes = np.setdiff1d(small, border)
