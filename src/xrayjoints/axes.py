@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
 import cv2
@@ -821,6 +821,108 @@ MIN_DIGIT_SCORE = 3.0
 #: carpals, the forearm and the metacarpals' gaps score 4.5-5.5 too: a finger whose tip is
 #: found on the outline only (it touches its neighbour) may come 11th or later.
 SET_CANDIDATES = 14
+
+
+#: Where two fingers touching along their length make one digit in the mask, their two halves
+#: are found across it at these stations, in the pair's widths from its tip ...
+PAIR_STATIONS = (0.5, 3.0)
+#: ... among those where the pair is at least this share of its widest (there both fingers lie
+#: side by side; nearer the tip only the longer one may be cut).
+PAIR_FULL = 0.75
+
+
+def split_pair(cand: TipCandidate, mask: npt.NDArray[np.bool_]) -> list[TipCandidate] | None:
+    """The two fingers of a digit that is two touching fingers merged in the mask.
+
+    Two fingers that touch along their whole length make one digit twice as
+    wide, whose skeleton runs to one tip only, and whose outline shows no bend
+    where the other finger ends (:func:`_contour_tips` finds none). Across
+    the pair, at :data:`PAIR_STATIONS`, the mask's edges give its width; where
+    it is nearly its widest (:data:`PAIR_FULL`) the two fingers lie side by side,
+    each a half of it. A line fitted to each half's middle (at a quarter and
+    three quarters of the way across) is a finger's midline; its tip is where
+    that line, followed from beyond the pair's tip, enters the mask, plus a
+    quarter of the pair's width (a skeleton's tip lies half a finger's width
+    inside the skin).
+
+    Parameters
+    ----------
+    cand : TipCandidate
+        The wide digit, in working-image coordinates.
+    mask : ndarray of bool
+        The digits' mask it was found in.
+
+    Returns
+    -------
+    list of two TipCandidate or None
+        In the order across the pair (along its normal, ``(-d_col, d_row)`` of its
+        direction); None when fewer than five stations show the pair's two edges.
+    """
+    h, w = mask.shape
+    d = np.asarray(cand.direction, float)
+    d = d / (float(np.hypot(*d)) + 1e-12)
+    nrm = np.array([-d[1], d[0]])
+    width = float(cand.width)
+    offs = np.arange(-1.5 * width, 1.5 * width + 0.25, 0.5)
+    mid = int(np.argmin(np.abs(offs)))
+
+    def inside(pts: np.ndarray) -> np.ndarray:
+        r, c = np.round(pts[..., 0]).astype(int), np.round(pts[..., 1]).astype(int)
+        ok = (r >= 0) & (r < h) & (c >= 0) & (c < w)
+        out = np.zeros(r.shape, bool)
+        out[ok] = mask[r[ok], c[ok]]
+        return out
+
+    stations = grid(PAIR_STATIONS[0] * width, PAIR_STATIONS[1] * width, 11)
+    rows = inside(
+        cand.tip[None, None, :]
+        + stations[:, None, None] * d
+        + offs[None, :, None] * nrm[None, None, :]
+    )
+    found = []
+    for s, row in zip(stations, rows, strict=True):
+        if not row[mid]:
+            continue
+        lo = mid - int(np.argmin(row[mid::-1])) if not row[: mid + 1].all() else None
+        hi = mid + int(np.argmin(row[mid:])) if not row[mid:].all() else None
+        if lo is None or hi is None:  # (the pair runs wider than the window: not two fingers)
+            continue
+        found.append((s, offs[lo] + 0.25, offs[hi] - 0.25))  # (the edges, between samples)
+    if len(found) < 5:
+        return None
+    st, left, right = (np.array(v) for v in zip(*found, strict=True))
+    full = (right - left) >= PAIR_FULL * float((right - left).max())
+    if full.sum() < 5:
+        return None
+    st, left, right = st[full], left[full], right[full]
+    pair_w = float(np.median(right - left))
+    out = []
+    for q in (0.25, 0.75):
+        slope, icpt = np.polyfit(st, left + q * (right - left), 1)
+        u = d + slope * nrm
+        u = u / float(np.hypot(*u))
+        start = cand.tip + icpt * nrm  # (the half's line at s = 0, followed along u)
+        walk = np.arange(-1.5 * width, st.max() + 0.25, 0.5)
+        line = start[None, :] + walk[:, None] * u[None, :]
+        on = np.flatnonzero(inside(line))
+        if not len(on):
+            return None
+        tip = line[on[0]] + 0.25 * pair_w * u
+        path = tip[None, :] + np.arange(0.0, st.max() - walk[on[0]], 1.0)[:, None] * u[None, :]
+        out.append(
+            replace(
+                cand,
+                tip=tip,
+                direction=u,
+                width=0.5 * pair_w,
+                tip_width=0.5 * pair_w,
+                path=path,
+                free=len(path),
+                length=max(float(cand.length) - walk[on[0]], float(len(path))),
+                lender=None,
+            )
+        )
+    return out
 
 
 def split_hands(cands: list[TipCandidate]) -> list[list[TipCandidate]]:

@@ -102,7 +102,8 @@ def to_work(
     size = (round(w * scale), round(h * scale))  # (what one resize by `scale` gives)
     # OpenCV's area averaging by a whole factor is many times faster than by a fraction:
     # halve the image first while it stays at least twice the working size, then take the
-    # rest. The working pixels keep their places to within an input pixel.
+    # rest. The working pixels keep their places to within a third of a working pixel (up to
+    # 1.8 input pixels on ramps of random sizes, against 0.1 for one resize).
     k = int(1.0 / (2.0 * scale))
     if k >= 2:
         img = cv2.resize(

@@ -29,6 +29,7 @@ from .axes import (
     identify_fingers,
     skin_width,
     split_hands,
+    split_pair,
     track_axes,
 )
 from .errors import NoHandFoundError
@@ -830,6 +831,30 @@ def _measure_once(
         )
     fresh = replace(result, issues=list(result.issues), meta=dict(result.meta), axes={})
     named = _measure_named(result, pixels, hm, fingers, conf, params)
+    pair = _wide_pair(fingers, hm)
+    if pair is not None:
+        # two fingers touching along their length, one wide digit in the mask: measured again
+        # as two, and kept when all five digits are then measured and their lengths agree
+        wide, split, *two = pair
+        again = _measure_named(
+            replace(fresh, issues=list(fresh.issues), meta=dict(fresh.meta), axes={}),
+            pixels,
+            hm,
+            split,
+            conf,
+            params,
+        )
+        halves = [f for f, c in split.items() if any(c is h for h in two)]
+        if _split_agrees(again, halves):
+            again.issues.append(
+                Issue(
+                    "warning",
+                    "pair-split",
+                    f"two fingers touching along their length made one digit (taken for the "
+                    f"{wide}): measured as the {' and the '.join(halves)}; check the overlay",
+                )
+            )
+            return again
     renamed = _names_by_length(fingers, named.landmarks)
     if renamed is not None:
         # a thumb and three fingers whose lengths say the gap lies elsewhere: measured again
@@ -849,6 +874,65 @@ def _measure_once(
             )
             return again
     return named
+
+
+#: A finger whose mask is this many times as wide as the hand's other fingers give for it (with
+#: the usual width ratios), in a hand with one finger missing, is two fingers touching along
+#: their length (:func:`xrayjoints.axes.split_pair`).
+PAIR_WIDE = 1.6
+
+
+def _wide_pair(
+    fingers: dict[str, TipCandidate], hm: HandMask
+) -> tuple[str, dict[str, TipCandidate], TipCandidate, TipCandidate] | None:
+    """A thumb and three fingers of which one is two: its name, the five digits named, the two.
+
+    The two halves of the wide finger (:data:`PAIR_WIDE`) and the other four digits are
+    named again round the hand (:func:`xrayjoints.axes.identify_fingers`); None when no
+    finger is that wide, the pair does not split, or the five are not named as five.
+    """
+    named = [f for f in FINGERS[1:] if f in fingers]
+    if "thumb" not in fingers or len(named) != 3:
+        return None
+    unit = {
+        f: fingers[f].width / (DIGIT_WIDTH_MM[f][0] / DIGIT_WIDTH_MM["index"][0]) for f in named
+    }
+    ratio = {f: unit[f] / float(np.median([u for g, u in unit.items() if g != f])) for f in named}
+    wide = max(ratio, key=ratio.get)
+    if ratio[wide] < PAIR_WIDE or fingers[wide].cut:
+        return None
+    halves = split_pair(fingers[wide], hm.mask)
+    if halves is None:
+        return None
+    cands = [c for f, c in fingers.items() if f != wide] + halves
+    split, _side, _conf = identify_fingers(cands)
+    if len(split) != 5 or not all(any(c is h for c in split.values()) for h in halves):
+        return None
+    return wide, split, halves[0], halves[1]
+
+
+#: The two fingers of a split pair have their joints at least this many of their widths apart
+#: (touching fingers about one; the halves of one finger would follow the same bones).
+PAIR_APART = 0.5
+
+
+def _split_agrees(m: Measurement, halves: Collection[str]) -> bool:
+    """Whether a hand measured with a pair split is kept.
+
+    All five digits are measured, each with its joints and TUFT; their lengths agree
+    (:func:`_length_spread` within ``log`` :data:`ODD_WARN`); and the two `halves`
+    followed two fingers: each of their joints (MCP, PIP, DIP) lies
+    :data:`PAIR_APART` of their widths or more from the other's.
+    """
+    at = {(lm.finger, lm.name): np.array([lm.x, lm.y]) for lm in m.landmarks}
+    if not all((f, j) in at for f in FINGERS for j in (*JOINTS[f], "TUFT")):
+        return False
+    spread = _length_spread(m.landmarks)
+    if spread is None or spread > math.log(ODD_WARN):
+        return False
+    a, b = halves
+    apart = PAIR_APART * 0.5 * (m.axes[a].width + m.axes[b].width)
+    return all(float(np.hypot(*(at[a, j] - at[b, j]))) >= apart for j in ("MCP", "PIP", "DIP"))
 
 
 def _measure_named(
