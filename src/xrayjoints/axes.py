@@ -827,7 +827,7 @@ SET_CANDIDATES = 14
 #: are found across it at these stations, in the pair's widths from its tip ...
 PAIR_STATIONS = (0.5, 3.0)
 #: ... among those where the pair is at least this share of its widest (there both fingers lie
-#: side by side; nearer the tip only the longer one may be cut).
+#: side by side; nearer its tip the longer finger may reach on alone).
 PAIR_FULL = 0.75
 
 

@@ -293,7 +293,11 @@ def measure(radiograph: Radiograph, params: MeasureParams | None = None) -> Meas
     hand gets a ``tip-in-tissue`` warning (:func:`_tips_in_tissue`), and each digit
     measured where three of the five were lost a ``partial-reading`` one
     (:func:`_partial_reading`); where three digits have doubts of their own, the
-    others get a ``doubtful-hand`` one (:func:`_doubtful_hand`).
+    others get a ``doubtful-hand`` one (:func:`_doubtful_hand`). A thumb and three fingers
+    of which one is :data:`PAIR_WIDE` times as wide as it should be are measured again with it split
+    into two touching fingers (:func:`_wide_pair`; kept, with a ``pair-split`` warning, when
+    the five then agree: :func:`_split_agrees`), or else named again by their lengths
+    (:func:`_names_by_length`).
 
     Parameters
     ----------
