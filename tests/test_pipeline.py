@@ -11,6 +11,7 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
+from xrayjoints.anatomy import FINGERS
 from xrayjoints.axes import find_tips, identify_fingers, track_axis
 from xrayjoints.compare import landmark_errors
 from xrayjoints.errors import NoHandFoundError
@@ -1651,6 +1652,48 @@ class TestJoints:
             assert out == ([partner] if moves else [joint]), finger
         assert apart < PAIR_REACH and (apart < PAIR_REACH_THUMB) == moves_thumb
 
+    @pytest.mark.parametrize(
+        ("case", "moves"),
+        [
+            ("three dips", True),
+            ("no physis distal to the joint", False),
+            ("the physis a second minimum of the joint's trough", False),
+            ("the joint narrower than the chosen dip", False),
+            ("the joint too weak", False),
+            ("a thumb", False),
+            ("a PIP, not the MCP", False),
+        ],
+    )
+    def test_an_mcp_on_the_metacarpal_heads_physis_moves_to_the_joint(self, case, moves):
+        """Around a child's MCP: the physis of the metacarpal head (chosen, strong), the joint
+        0.45 widths distal (broad, weaker) and the physis of the phalanx base 0.25 widths
+        distal to it. The joint is the middle one; one dip short of that pattern, the choice
+        stays."""
+        from xrayjoints.joints import _resolve_growth_plates
+
+        width = 100.0
+        s = np.arange(0.0, 1000.0)
+        pip, phalanx, joint, head = 300, 555, 580, 625  # (distal first: s grows proximally)
+        if case == "the physis a second minimum of the joint's trough":
+            phalanx = 570
+        strength = {pip: 1.0, phalanx: 0.35, joint: 0.21, head: 0.46}
+        breadth = {pip: 8.0, phalanx: 5.0, joint: 13.0, head: 7.0}
+        if case == "the joint narrower than the chosen dip":
+            breadth[joint] = 6.0
+        if case == "the joint too weak":
+            strength[joint] = 0.15  # (under PAIR_RATIO of the chosen dip's)
+        cand = [pip, phalanx, joint, head]
+        if case == "no physis distal to the joint":
+            cand.remove(phalanx)
+        finger = "thumb" if case == "a thumb" else "ring"
+        picked = [pip, head] if case != "a PIP, not the MCP" else [head, 900]
+        if case == "a PIP, not the MCP":
+            strength[900], breadth[900], cand = 0.5, 8.0, [*cand, 900]
+        out = _resolve_growth_plates(picked, cand, strength, breadth, s, width, finger)
+        assert (out != picked) == moves, out
+        if moves:
+            assert out == [pip, joint]
+
     def test_impossible_proportions_are_not_reported(self):
         # the MCP's dip unseen: a dip 0.2 widths proximal to the PIP would give J1/J = 0.05
         prof, _w = self._profile([180, 450, 470])
@@ -2240,6 +2283,50 @@ class TestMeasure:
             assert not split
             assert len(set(joints.finger)) == 4
 
+    @pytest.mark.parametrize("rule", [True, False])
+    def test_an_mcp_on_a_physis_moves_to_its_joint_on_a_hard_phantom(self, monkeypatch, rule):
+        """Hard phantom 64044 (a child): the little finger's MCP was taken on the physis of its
+        metacarpal head, 4.1 mm proximal to the joint; with the three-dip rule it is on it."""
+        from xrayjoints import joints as J
+
+        if not rule:
+            monkeypatch.setattr(J, "MC_PHYSIS_REACH", 0.0)
+        ph = make_phantom(64044, preset="hard")
+        m = measure(Radiograph(ph.pixels, ph.spacing_mm, None, {}))
+        err, _ = _errors_mm(m, ph)
+        mcp = err[(err.finger == "little") & (err.landmark == "MCP")].error_mm.iloc[0]
+        assert (mcp < 1.0) if rule else (mcp > 3.0), mcp
+
+    def test_names_are_judged_by_the_lengths_first_measured(self):
+        """Hard phantom 64022 (fingertips cut by the image's top): its little finger hidden,
+        the names were one off past the gap, the ring and middle 20-45 mm off. Judged by the
+        lengths as first measured (not by joints chosen again to fit a wrong name's length),
+        the names move, and the four digits lie within 1 mm. (Hard 63091, above, needs it too
+        since the MCP's three-dip rule.)"""
+        ph = make_phantom(64022, preset="hard")
+        m = measure(Radiograph(ph.pixels, ph.spacing_mm, None, {}))
+        err, _ = _errors_mm(m, ph)
+        per = err[err.landmark != "CMC"].groupby("finger").error_mm.median()
+        assert any(i.code == "names-from-lengths" for i in m.issues)
+        assert len(per) == 4 and (per < 1.0).all(), per.to_dict()
+
+    def test_a_second_reading_of_odd_lengths_does_not_displace_one_that_agrees(self):
+        """A reading whose digits' lengths disagree (one 1.3 times too long) does not replace
+        one whose lengths agree, unless it measures more digits."""
+        from dataclasses import replace
+
+        from xrayjoints.measure import Measurement, _lengths_worse
+
+        five = self._hand_of_lengths({f: f for f in FINGERS})
+        odd = [
+            replace(lm, y=1000 - 1.3 * (1000 - lm.y)) if lm.finger == "ring" else lm for lm in five
+        ]
+        agree, disagree = Measurement(landmarks=five), Measurement(landmarks=odd)
+        assert _lengths_worse(agree, disagree)
+        assert not _lengths_worse(disagree, agree) and not _lengths_worse(agree, agree)
+        four = Measurement(landmarks=[lm for lm in five if lm.finger != "little"])
+        assert not _lengths_worse(four, disagree)  # (it finds a fifth digit)
+
     def test_the_halves_of_one_finger_are_no_pair(self):
         """A split is kept when its five digits' lengths agree and its two halves lie apart;
         not when the halves followed the same bones."""
@@ -2296,7 +2383,7 @@ class TestMeasure:
 
         assert Issue("warning", "any", message).finger == finger
 
-    @pytest.mark.parametrize(("seed", "negative"), [(16011, False), (17012, True)])
+    @pytest.mark.parametrize(("seed", "negative"), [(17002, False), (17012, True)])
     def test_every_digits_warning_names_its_digit(self, seed, negative):
         """On hard phantoms with many warnings (of the digits and, as a negative, of the
         image), each warning about a digit is found to be about one, and none about the
@@ -2960,17 +3047,20 @@ class TestMeasure:
         m.issues.append(Issue("warning", "partial-reading", "the index was measured where"))
         assert [i.finger for i in _doubtful_hand(m)] == ([] if doubted < 3 else ["middle"])
 
-    def test_a_finger_named_one_over_in_a_doubtful_hand_is_flagged(self):
-        """Hard phantom 16011: three digits with doubts of their own (the index and middle
+    def test_a_hand_named_one_over_is_named_by_its_first_lengths(self):
+        """Hard phantom 16011: three digits had doubts of their own (the index and middle
         chosen again with the hand's length, the little implausibly short with its tip inside
-        the hand). The ring, 22 mm off at its TUFT, had no warning; now it has one."""
+        the hand), and the ring, 22 mm off at its TUFT, only the ``doubtful-hand`` warning
+        of its neighbours' doubts. Its little finger is hidden: judged by the lengths as
+        first measured, the names move past the gap, and every digit lies within 1 mm."""
         ph = make_phantom(16011, preset="hard")
         m = measure(Radiograph(ph.pixels, ph.spacing_mm, None, {}))
         err, _ = _errors_mm(m, ph)
-        ring = err[(err.finger == "ring") & (err.landmark != "CMC")]
-        assert ring.error_mm.max() > 6.0  # (the premise: grossly wrong)
-        own = {i.code for i in m.issues if i.finger == "ring"}
-        assert own == {"doubtful-hand"}
+        per = err[err.landmark != "CMC"].groupby("finger").error_mm.median()
+        assert set(per.index) == {"thumb", "index", "middle", "ring"}
+        assert (per < 1.0).all(), per.to_dict()
+        codes = {i.code for i in m.issues}
+        assert "names-from-lengths" in codes and "doubtful-hand" not in codes
 
     def test_a_marker_beyond_a_fingertip_leaves_its_tuft_on_the_bone(self):
         """Realistic phantom 45017: a lead marker beyond the ring finger's tip, where its axis

@@ -677,6 +677,12 @@ PAIR_REACH = 0.4
 #: ... and about 7 mm on the thumb's wider 21 mm (RSNA 1886: its MCP was moved from the joint
 #: space to a dip 0.38 widths proximal, in the metacarpal head, which has no physis).
 PAIR_REACH_THUMB = 0.35
+#: A finger's MCP chosen on the physis of its metacarpal head lies at most this many widths
+#: proximal to the joint (hard phantoms: 0.4-0.5) ...
+MC_PHYSIS_REACH = 0.55
+#: ... and the joint is recognised by the physis of the phalanx base distal to it, at least this
+#: many widths on (0.1-0.3: 2-5 mm; a second minimum on one trough's floor is nearer).
+PHYSIS_APART = 0.15
 
 
 def _half_extent(dips: np.ndarray, i: int) -> tuple[int, int]:
@@ -720,7 +726,10 @@ def _resolve_growth_plates(
     joint is the proximal dip of a pair (partners within :data:`PAIR_REACH`
     widths, :data:`PAIR_REACH_THUMB` on the wider thumb). Around the MCP of fingers 2-5 there
     may be three dips (physis of the metacarpal head, joint, physis of the
-    proximal phalanx): the joint is the middle one. A partner is at least
+    proximal phalanx): the joint is the middle one. A finger's MCP chosen on the proximal
+    one, with no partner proximal to it, moves to the strongest broader dip (a partner by
+    strength) up to :data:`MC_PHYSIS_REACH` widths distal to it that has a partner of its own
+    :data:`PHYSIS_APART` widths or more distal to it. A partner is at least
     :data:`PAIR_RATIO` as strong as the chosen dip, or, proximal to it and
     broader (`breadth`, from :func:`_breadth`), :data:`PAIR_RATIO_BROAD`; a
     joint moves only to a dip at least `least` strong (in `strength`'s units:
@@ -751,6 +760,29 @@ def _resolve_growth_plates(
             # the chosen dip is the distal one of a pair: a physis on the phalanx base;
             # the joint is the strongest dip just proximal to it
             out[k] = max(prox, key=lambda c: strength[c])
+        elif finger != "thumb" and k == len(out) - 1 and not prox:
+            # a finger's MCP with no partner proximal to it may be the proximal dip of three:
+            # the physis of the metacarpal head. The joint is then a broader dip distal to it
+            # that has a physis of its own (the phalanx base's) distal to it in turn
+            # (both proximal to the PIP by more than 0.12 widths, as a moved joint must be)
+            beyond = s[out[k - 1]] + 0.12 * width if k > 0 else -math.inf
+            joint = [
+                c
+                for c in cand
+                if near_lo <= s[i] - s[c] <= MC_PHYSIS_REACH * width
+                and s[c] > beyond
+                and breadth[c] > breadth[i]
+                and strength[c] >= max(least, PAIR_RATIO * strength[i])
+            ]
+            for j in sorted(joint, key=lambda c: -strength[c]):
+                if any(
+                    PHYSIS_APART * width <= s[j] - s[c] <= near_hi
+                    and s[c] > beyond
+                    and strength[c] >= max(least, PAIR_RATIO * strength[j])
+                    for c in cand
+                ):
+                    out[k] = j
+                    break
     return out
 
 

@@ -533,7 +533,12 @@ def _measure_readings(
             # (nor when its "tufts" are darker than the ground: a positive read inverted; nor
             # when its joints are much less clear: a marker or a finger's two sides taken for
             # digits can leave no doubt)
-            if not (fewer or clearer) or open_2 < NONSENSE_OPEN or sure_2 < sure_1 - SURER:
+            if (
+                not (fewer or clearer)
+                or open_2 < NONSENSE_OPEN
+                or sure_2 < sure_1 - SURER
+                or _lengths_worse(result, again)
+            ):
                 again = None
         if again is not None:
             again.issues.insert(0, _FAINT)
@@ -616,6 +621,25 @@ def _skewness(pixels: np.ndarray) -> float:
 
     step = max(1, min(16, min(pixels.shape) // 64))
     return float(skew(np.asarray(pixels[::step, ::step], np.float64).ravel()))
+
+
+def _lengths_worse(first: Measurement, second: Measurement) -> bool:
+    """Whether a second reading's digits disagree in length where the first's agree.
+
+    The first reading's MCP->TUFT lengths agree (:func:`_length_spread` within ``log``
+    :data:`ODD_WARN`), the second's do not, and it measures no more digits: its fewer
+    doubts come from digits that are not the hand's (RSNA 1643 turned 45 degrees and read
+    turned: on the log scale, film edges taken for fingers, all 70-680 px off, with
+    ``implausible-length`` warnings, which count as no doubt, against a cut little finger).
+    """
+    limit = math.log(ODD_WARN)
+    one, two = _length_spread(first.landmarks), _length_spread(second.landmarks)
+    return (
+        one is not None
+        and one <= limit
+        and (two is None or two > limit)
+        and len(_measured_digits(second)) <= len(_measured_digits(first))
+    )
 
 
 _INVERTED = Issue("warning", "inverted", "the image looks like a negative; it was inverted")
@@ -834,13 +858,13 @@ def _measure_once(
             Issue("warning", "uncertain-identity", "which finger is which is uncertain")
         )
     fresh = replace(result, issues=list(result.issues), meta=dict(result.meta), axes={})
-    named = _measure_named(result, pixels, hm, fingers, conf, params)
+    named, named_first = _measure_named(result, pixels, hm, fingers, conf, params)
     pair = _wide_pair(fingers, hm)
     if pair is not None:
         # two fingers touching along their length, one wide digit in the mask: measured again
         # as two, and kept when all five digits are then measured and their lengths agree
         wide, split, *two = pair
-        again = _measure_named(
+        again, _first = _measure_named(
             replace(fresh, issues=list(fresh.issues), meta=dict(fresh.meta), axes={}),
             pixels,
             hm,
@@ -859,13 +883,15 @@ def _measure_once(
                 )
             )
             return again
-    renamed = _names_by_length(fingers, named.landmarks)
+    # (the names are judged by the lengths as first measured: a finger's joints chosen again
+    # with the length its name asks for, `length-from-hand`, would fit that name)
+    renamed = _names_by_length(fingers, named_first)
     if renamed is not None:
         # a thumb and three fingers whose lengths say the gap lies elsewhere: measured again
         # with those names, and kept when its lengths then agree (none as odd as an
         # implausible-length's), and clearly better than before
-        again = _measure_named(fresh, pixels, hm, renamed, conf, params)
-        if _renamed_agree(named.landmarks, again.landmarks):
+        again, again_first = _measure_named(fresh, pixels, hm, renamed, conf, params)
+        if _renamed_agree(named_first, again_first):
             missing = next(f for f in FINGERS if f not in renamed)
             again.issues.append(
                 Issue(
@@ -946,8 +972,13 @@ def _measure_named(
     fingers: dict[str, TipCandidate],
     conf: float,
     params: MeasureParams,
-) -> Measurement:
-    """Measure the named digits into `result` (its issues so far kept): axes, joints, CMC."""
+) -> tuple[Measurement, list[Landmark]]:
+    """Measure the named digits into `result` (its issues so far kept): axes, joints, CMC.
+
+    Returns `result` and the landmarks as first chosen, before any digit of odd length had
+    its joints chosen again with the length the hand gives it (``length-from-hand``), and
+    without the CMCs.
+    """
     # a digit's mask can be partly lost (touching neighbours, faint soft tissue): check each
     # width against the hand's other digits and the usual width ratios between digits
     expected = {f: DIGIT_WIDTH_MM[f][0] / DIGIT_WIDTH_MM["index"][0] for f in FINGERS}
@@ -1040,7 +1071,7 @@ def _measure_named(
                 result.axes[finger].metacarpal = pts
     result.landmarks = [lm for finger in marks for lm in marks[finger]]
     result.issues += _odd_lengths(result.landmarks) + _off_line(result.landmarks)
-    return result
+    return result, first
 
 
 def _length_spread(landmarks: list[Landmark]) -> float | None:
