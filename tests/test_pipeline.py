@@ -3051,8 +3051,9 @@ class TestMeasure:
         """Hard phantom 16011: three digits had doubts of their own (the index and middle
         chosen again with the hand's length, the little implausibly short with its tip inside
         the hand), and the ring, 22 mm off at its TUFT, only the ``doubtful-hand`` warning
-        of its neighbours' doubts. Its little finger is hidden: judged by the lengths as
-        first measured, the names move past the gap, and every digit lies within 1 mm."""
+        of its neighbours' doubts. Its little finger is hidden; since the MCP's three-dip rule
+        its lengths put the gap after the ring (``names-from-lengths``), and every digit lies
+        within 1 mm."""
         ph = make_phantom(16011, preset="hard")
         m = measure(Radiograph(ph.pixels, ph.spacing_mm, None, {}))
         err, _ = _errors_mm(m, ph)
