@@ -3047,7 +3047,7 @@ class TestMeasure:
         m.issues.append(Issue("warning", "partial-reading", "the index was measured where"))
         assert [i.finger for i in _doubtful_hand(m)] == ([] if doubted < 3 else ["middle"])
 
-    def test_a_hand_named_one_over_is_named_by_its_first_lengths(self):
+    def test_a_hand_named_one_over_is_named_by_its_lengths(self):
         """Hard phantom 16011: three digits had doubts of their own (the index and middle
         chosen again with the hand's length, the little implausibly short with its tip inside
         the hand), and the ring, 22 mm off at its TUFT, only the ``doubtful-hand`` warning
