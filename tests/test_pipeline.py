@@ -47,6 +47,14 @@ def measured(phantom):
     return measure(Radiograph(phantom.pixels, phantom.spacing_mm, None, {}))
 
 
+def _finger_errors(seed: int, preset: str):
+    """A phantom measured, and each finger's median error (mm) over its landmarks but CMC."""
+    ph = make_phantom(seed, preset=preset)
+    m = measure(Radiograph(ph.pixels, ph.spacing_mm, None, {}))
+    err, _ = _errors_mm(m, ph)
+    return m, err[err.landmark != "CMC"].groupby("finger").error_mm.median()
+
+
 def _errors_mm(m, ph):
     det = m.landmarks_table("a")
     truth = ph.landmarks.assign(image="a")
@@ -2144,10 +2152,7 @@ class TestMeasure:
 
         if not rule:  # without the rule, the names stay one off: the test can fail
             monkeypatch.setattr(M, "_names_by_length", lambda *a: None)
-        ph = make_phantom(63091, preset="hard")
-        m = measure(Radiograph(ph.pixels, ph.spacing_mm, None, {}))
-        err, _ = _errors_mm(m, ph)
-        per = err[err.landmark != "CMC"].groupby("finger").error_mm.median()
+        m, per = _finger_errors(63091, "hard")
         renamed = [i for i in m.issues if i.code == "names-from-lengths"]
         if rule:
             assert set(per.index) == {"thumb", "index", "middle", "ring"}
@@ -2169,10 +2174,7 @@ class TestMeasure:
         if not rule:  # kept whenever the lengths agree better: the test can fail
             better = lambda a, b: M._length_spread(b) < M._length_spread(a) - M.RENAME_GAIN  # noqa: E731
             monkeypatch.setattr(M, "_renamed_agree", better)
-        ph = make_phantom(64081, preset="hard")
-        m = measure(Radiograph(ph.pixels, ph.spacing_mm, None, {}))
-        err, _ = _errors_mm(m, ph)
-        per = err[err.landmark != "CMC"].groupby("finger").error_mm.median()
+        m, per = _finger_errors(64081, "hard")
         renamed = any(i.code == "names-from-lengths" for i in m.issues)
         assert renamed == (not rule)
         assert (per.max() < 1.0) == rule, per.to_dict()
@@ -2303,10 +2305,7 @@ class TestMeasure:
         lengths as first measured (not by joints chosen again to fit a wrong name's length),
         the names move, and the four digits lie within 1 mm. (Hard 63091, above, needs it too
         since the MCP's three-dip rule.)"""
-        ph = make_phantom(64022, preset="hard")
-        m = measure(Radiograph(ph.pixels, ph.spacing_mm, None, {}))
-        err, _ = _errors_mm(m, ph)
-        per = err[err.landmark != "CMC"].groupby("finger").error_mm.median()
+        m, per = _finger_errors(64022, "hard")
         assert any(i.code == "names-from-lengths" for i in m.issues)
         assert len(per) == 4 and (per < 1.0).all(), per.to_dict()
 
@@ -2354,10 +2353,7 @@ class TestMeasure:
     def test_a_touching_pairs_fork_is_not_reported_as_a_finger(self):
         """Hard phantom 63059: ring and little touch along their length; the little's own tip
         is not found, and the pair's fork, in tissue, was measured as the little (63 mm off)."""
-        ph = make_phantom(63059, preset="hard")
-        m = measure(Radiograph(ph.pixels, ph.spacing_mm, None, {}))
-        err, _ = _errors_mm(m, ph)
-        per = err[err.landmark != "CMC"].groupby("finger").error_mm.median()
+        m, per = _finger_errors(63059, "hard")
         assert set(per.index) == {"thumb", "index", "middle", "ring"}
         assert (per < 1.0).all(), per.to_dict()
         assert [i.finger for i in m.issues if i.code == "finger-rejected"] == ["little"]
@@ -3054,10 +3050,7 @@ class TestMeasure:
         of its neighbours' doubts. Its little finger is hidden; since the MCP's three-dip rule
         its lengths put the gap after the ring (``names-from-lengths``), and every digit lies
         within 1 mm."""
-        ph = make_phantom(16011, preset="hard")
-        m = measure(Radiograph(ph.pixels, ph.spacing_mm, None, {}))
-        err, _ = _errors_mm(m, ph)
-        per = err[err.landmark != "CMC"].groupby("finger").error_mm.median()
+        m, per = _finger_errors(16011, "hard")
         assert set(per.index) == {"thumb", "index", "middle", "ring"}
         assert (per < 1.0).all(), per.to_dict()
         codes = {i.code for i in m.issues}
