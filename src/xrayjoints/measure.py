@@ -632,12 +632,9 @@ def _lengths_worse(first: Measurement, second: Measurement) -> bool:
     turned: on the log scale, film edges taken for fingers, all 70-680 px off, with
     ``implausible-length`` warnings, which count as no doubt, against a cut little finger).
     """
-    limit = math.log(ODD_WARN)
-    one, two = _length_spread(first.landmarks), _length_spread(second.landmarks)
     return (
-        one is not None
-        and one <= limit
-        and (two is None or two > limit)
+        _lengths_agree(first.landmarks)
+        and not _lengths_agree(second.landmarks)
         and len(_measured_digits(second)) <= len(_measured_digits(first))
     )
 
@@ -790,6 +787,11 @@ def _reject_misplaced(m: Measurement) -> None:
         )
 
 
+def _unmeasured(m: Measurement) -> Measurement:
+    """A copy of a reading as it stood before its digits were measured (its own lists)."""
+    return replace(m, issues=list(m.issues), meta=dict(m.meta), axes={})
+
+
 def _measure_once(
     radiograph: Radiograph,
     pixels: np.ndarray,
@@ -857,22 +859,14 @@ def _measure_once(
         result.issues.append(
             Issue("warning", "uncertain-identity", "which finger is which is uncertain")
         )
-    fresh = replace(result, issues=list(result.issues), meta=dict(result.meta), axes={})
+    fresh = _unmeasured(result)
     named, named_first = _measure_named(result, pixels, hm, fingers, conf, params)
     pair = _wide_pair(fingers, hm)
     if pair is not None:
         # two fingers touching along their length, one wide digit in the mask: measured again
         # as two, and kept when all five digits are then measured and their lengths agree
-        wide, split, *two = pair
-        again, _first = _measure_named(
-            replace(fresh, issues=list(fresh.issues), meta=dict(fresh.meta), axes={}),
-            pixels,
-            hm,
-            split,
-            conf,
-            params,
-        )
-        halves = [f for f, c in split.items() if any(c is h for h in two)]
+        wide, split, halves = pair
+        again, _first = _measure_named(_unmeasured(fresh), pixels, hm, split, conf, params)
         if _split_agrees(again, halves):
             again.issues.append(
                 Issue(
@@ -914,8 +908,8 @@ PAIR_WIDE = 1.6
 
 def _wide_pair(
     fingers: dict[str, TipCandidate], hm: HandMask
-) -> tuple[str, dict[str, TipCandidate], TipCandidate, TipCandidate] | None:
-    """A thumb and three fingers of which one is two: its name, the five digits named, the two.
+) -> tuple[str, dict[str, TipCandidate], list[str]] | None:
+    """A thumb and three fingers of which one is two: its name, the five named, the two's names.
 
     The two halves of the wide finger (:data:`PAIR_WIDE`) and the other four digits are
     named again round the hand (:func:`xrayjoints.axes.identify_fingers`); None when no
@@ -936,9 +930,10 @@ def _wide_pair(
         return None
     cands = [c for f, c in fingers.items() if f != wide] + halves
     split, _side, _conf = identify_fingers(cands)
-    if len(split) != 5 or not all(any(c is h for c in split.values()) for h in halves):
+    names = [f for f, c in split.items() if any(c is h for h in halves)]
+    if len(split) != 5 or len(names) != 2:
         return None
-    return wide, split, halves[0], halves[1]
+    return wide, split, names
 
 
 #: The two fingers of a split pair have their joints at least this many of their widths apart
@@ -950,17 +945,16 @@ def _split_agrees(m: Measurement, halves: Collection[str]) -> bool:
     """Whether a hand measured with a pair split is kept.
 
     All five digits are measured, each with its joints and TUFT; their lengths agree
-    (:func:`_length_spread` within ``log`` :data:`ODD_WARN`); and the two `halves`
+    (:func:`_lengths_agree`); and the two `halves`
     followed two fingers: each of their joints (MCP, PIP, DIP) lies
     :data:`PAIR_APART` of their widths or more from the other's.
     """
     at = {(lm.finger, lm.name): np.array([lm.x, lm.y]) for lm in m.landmarks}
     if not all((f, j) in at for f in FINGERS for j in (*JOINTS[f], "TUFT")):
         return False
-    spread = _length_spread(m.landmarks)
-    if spread is None or spread > math.log(ODD_WARN):
+    if not _lengths_agree(m.landmarks):
         return False
-    a, b = halves
+    a, b = halves  # (the two halves' names)
     apart = PAIR_APART * 0.5 * (m.axes[a].width + m.axes[b].width)
     return all(float(np.hypot(*(at[a, j] - at[b, j]))) >= apart for j in ("MCP", "PIP", "DIP"))
 
@@ -1074,6 +1068,16 @@ def _measure_named(
     return result, first
 
 
+def _lengths_agree(landmarks: list[Landmark]) -> bool:
+    """Whether the digits' MCP->TUFT lengths agree.
+
+    :func:`_length_spread` within ``log`` :data:`ODD_WARN`: no digit as odd as an
+    ``implausible-length`` one. False for fewer than three digits.
+    """
+    spread = _length_spread(landmarks)
+    return spread is not None and spread <= math.log(ODD_WARN)
+
+
 def _length_spread(landmarks: list[Landmark]) -> float | None:
     """How far the digits' lengths disagree: the largest |log| of one's over their median.
 
@@ -1134,7 +1138,7 @@ def _renamed_agree(before: list[Landmark], after: list[Landmark]) -> bool:
     was, now = _length_spread(before), _length_spread(after)
     if was is None or now is None:
         return False
-    return now <= math.log(ODD_WARN) and now < was - RENAME_GAIN
+    return _lengths_agree(after) and now < was - RENAME_GAIN
 
 
 #: Other names for a thumb and three fingers must make their lengths agree this much better
