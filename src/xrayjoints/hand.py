@@ -101,9 +101,10 @@ def to_work(
     h, w = img.shape[:2]
     size = (round(w * scale), round(h * scale))  # (what one resize by `scale` gives)
     # OpenCV's area averaging by a whole factor is many times faster than by a fraction:
-    # halve the image first while it stays at least twice the working size, then take the
-    # rest. The working pixels keep their places to within a third of a working pixel (up to
-    # 1.8 input pixels on ramps of random sizes, against 0.1 for one resize).
+    # shrink the image by the largest whole factor that leaves it at least twice the working
+    # size first, then by the rest. The working pixels keep their places to within a third of
+    # a working pixel (up to 1.8 input pixels on ramps of random sizes, against 0.1 for one
+    # resize).
     k = int(1.0 / (2.0 * scale))
     if k >= 2:
         img = cv2.resize(
