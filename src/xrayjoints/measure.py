@@ -900,6 +900,10 @@ def _measure_once(
     return named
 
 
+#: Each digit's usual width over the index's (the ratios the hand's digits are compared by).
+_WIDTH_SHARE = {f: DIGIT_WIDTH_MM[f][0] / DIGIT_WIDTH_MM["index"][0] for f in FINGERS}
+
+
 #: A finger whose mask is this many times as wide as the hand's other fingers give for it (with
 #: the usual width ratios), in a hand with one finger missing, is two fingers touching along
 #: their length (:func:`xrayjoints.axes.split_pair`).
@@ -918,9 +922,7 @@ def _wide_pair(
     named = [f for f in FINGERS[1:] if f in fingers]
     if "thumb" not in fingers or len(named) != 3:
         return None
-    unit = {
-        f: fingers[f].width / (DIGIT_WIDTH_MM[f][0] / DIGIT_WIDTH_MM["index"][0]) for f in named
-    }
+    unit = {f: fingers[f].width / _WIDTH_SHARE[f] for f in named}
     ratio = {f: unit[f] / float(np.median([u for g, u in unit.items() if g != f])) for f in named}
     wide = max(ratio, key=ratio.get)
     if ratio[wide] < PAIR_WIDE or fingers[wide].cut:
@@ -975,7 +977,7 @@ def _measure_named(
     """
     # a digit's mask can be partly lost (touching neighbours, faint soft tissue): check each
     # width against the hand's other digits and the usual width ratios between digits
-    expected = {f: DIGIT_WIDTH_MM[f][0] / DIGIT_WIDTH_MM["index"][0] for f in FINGERS}
+    expected = _WIDTH_SHARE
     seen = _digit_widths(pixels, fingers, hm.scale)
     unit = {f: seen[f] / expected[f] for f in fingers}
     widths = {}
