@@ -748,34 +748,45 @@ class TestAxes:
             assert set(fingers) == {"thumb", "index", "middle", "ring", "little"}
             assert side == "left"
 
-    @pytest.mark.parametrize("around", ["ground", "tissue", "large", "cut"])
+    @pytest.mark.parametrize(
+        "around", ["ground", "tissue", "large", "cut", "noisy", "noisy-tissue"]
+    )
     def test_an_island_has_the_ground_all_round_it(self, around):
-        """A small piece of the mask is an island only with the ground all round it."""
+        """A small piece of the mask is an island only with the ground all round it.
+
+        "noisy": the ground round the piece lies well above the image's darkest (a log
+        scale lifts the noise of a dark film: hard phantom 64027's marker box, whose rim's
+        90th percentile lay 0.48 of the way up from the image's darkest to its inside).
+        """
         import cv2
 
         from xrayjoints.axes import _an_island, _TipContext
 
+        noisy = around.startswith("noisy")
+        rng = np.random.default_rng(5)
         work = np.full((200, 200), 0.1, np.float32)
+        if noisy:  # the ground at 0.15 +- 0.02; the image's darkest (ctx.ground) is 0.0
+            work = (0.15 + 0.02 * rng.standard_normal((200, 200))).astype(np.float32)
         mask = np.zeros((200, 200), np.uint8)
         side = 60 if around == "large" else 20  # a large part: 9 squared widths
         cv2.rectangle(mask, (90, 60), (90 + side - 1, 60 + side - 1), 1, -1)
-        work[mask > 0] = 0.6
-        if around == "tissue":  # the rest of a digit beyond the mask, as bright as tissue
-            work[60 + side : 60 + side + 30, 90 : 90 + side] = 0.45
+        work[mask > 0] = 0.4 if noisy else 0.6
+        if around.endswith("tissue"):  # the rest of a digit beyond the mask, as bright as tissue
+            work[60 + side : 60 + side + 30, 90 : 90 + side] = 0.3 if noisy else 0.45
         _n, labels, stats, _ = cv2.connectedComponentsWithStats(mask)
         ctx = _TipContext(
             mask.astype(bool),
             np.zeros_like(work),
             work,
             3,
-            0.1,
+            0.0 if noisy else 0.1,
             np.array([100.0, 100.0]),
             labels,
             stats,
         )
         path = np.column_stack([np.arange(61.0, 60 + side - 1), np.full(side - 2, 100.0)])
         found = _an_island(ctx, path, 20.0, around == "cut")
-        assert found == (around == "ground")
+        assert found == (around in ("ground", "noisy"))
 
     def test_a_marker_is_not_named_on_a_hard_phantom(self, monkeypatch):
         """Hard phantom 63027: its "R" marker's box was the little finger, the little left out."""
@@ -790,6 +801,17 @@ class TestAxes:
         monkeypatch.setattr(axes, "_an_island", lambda *a: False)  # the rule can be told
         err, _ = _errors_mm(measure(rg), ph)
         assert err[err.finger == "little"].error_mm.median() > 10.0
+
+    def test_a_marker_in_a_noisy_ground_is_not_named(self):
+        """Hard phantom 64027: on the log scale its "R" box, in a lifted noisy ground, was the
+        index finger (its axis drawn through the ground), and every name moved by one."""
+        ph = make_phantom(64027, preset="hard")
+        m = measure(Radiograph(ph.pixels, ph.spacing_mm, None, {}))
+        err, _ = _errors_mm(m, ph)
+        per = err[err.landmark != "CMC"].groupby("finger").error_mm.median()
+        # (its little finger lies along the ring, touching it: it is not found)
+        assert {"thumb", "index", "middle", "ring"} <= set(per.index)
+        assert (per < 1.5).all(), per.to_dict()
 
     def test_a_low_scoring_end_does_not_fill_a_missing_finger(self):
         """A carpal bone's or forearm's end (low score) is not taken for the missing little."""

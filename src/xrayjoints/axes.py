@@ -544,9 +544,13 @@ def _an_island(ctx: _TipContext, path: np.ndarray, width: float, cut: bool) -> b
         return False
     head = path[min(len(path) - 1, max(1, int(0.5 * width)))]
     inside = float(sample_image(ctx.work, head[:1], head[1:])[0])
-    span = inside - ctx.ground
-    around = _percentile(ctx.work[r0:r1, c0:c1][rim], 90)
-    return span > 0 and around - ctx.ground < ISLAND_LEVEL * span
+    values = ctx.work[r0:r1, c0:c1][rim]
+    # the ground here: the image's darkest, or the rim's own lower quartile where its noise
+    # (lifted on a log scale) lies above that
+    ground = max(ctx.ground, _percentile(values, 25))
+    span = inside - ground
+    around = _percentile(values, 90)
+    return span > 0 and around - ground < ISLAND_LEVEL * span
 
 
 #: A candidate whose mask piece has, round it, nothing brighter than this share of the way from
