@@ -425,6 +425,19 @@ class TestErrors:
             load_radiograph(tmp_path / "a.dcm")
         assert info.value.code == "unreadable"
 
+    def test_a_bare_header_names_no_object(self, tmp_path):
+        """A PNG signature and a cut IHDR: the decoder's message names the stream it was given
+        (``<_io.BytesIO object at 0x...>``); the error leaves that out, on one line."""
+        ihdr = bytes.fromhex("0000000d 49484452 00010000 00010000 0800000000")  # (no CRC)
+        head = b"\x89PNG\r\n\x1a\n" + ihdr
+        (tmp_path / "a.png").write_bytes(head)
+        with pytest.raises(ImageReadError) as info:
+            load_radiograph(tmp_path / "a.png")
+        text = str(info.value)
+        assert info.value.code == "unreadable"
+        assert "a.png" in text and "\n" not in text
+        assert " object at 0x" not in text and "BytesIO" not in text
+
     def test_decompression_bomb(self, tmp_path):
         with pytest.raises(ImageReadError, match="refused before decoding") as info:
             load_radiograph(png_claiming(tmp_path / "bomb.png", 100_000, 100_000))

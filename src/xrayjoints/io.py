@@ -15,6 +15,7 @@ import io
 import logging
 import math
 import os
+import re
 import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -217,9 +218,16 @@ def load_radiograph(
 
 
 def _short(exc: BaseException | str) -> str:
-    """An exception's message (or a text) on one line, at most 160 characters."""
-    text = " ".join(str(exc).split())
+    """An exception's message (or a text) on one line, at most 160 characters.
+
+    An object's repr in it (a decoder names the stream it was given, ``<_io.BytesIO object
+    at 0x7f...>``) is left out: it tells the user nothing, and differs from run to run.
+    """
+    text = " ".join(_OBJECT_REPR.sub("", str(exc)).split())
     return text[:160] if text else "no details"
+
+
+_OBJECT_REPR = re.compile(r"\s*<[\w.]+ object at 0x[0-9a-fA-F]+>")
 
 
 def _check_size(rows: int, cols: int, max_pixels: int) -> None:
