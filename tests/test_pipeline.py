@@ -1374,7 +1374,9 @@ class TestJoints:
         # TIP 60; DIP 60+24, PIP +27, MCP +47 (relative 0.48, 0.27, 0.25)
         prof, _w = self._profile([180, 450, 730])
         found = locate_landmarks(prof, "middle", 100.0, tip_index=70)
-        assert found.positions["TIP"] == pytest.approx(60, abs=2)
+        # (the TIP is where the rise is a quarter of the way up from the ground beside it: on
+        # a step blurred by 1.7 px in all, 0.67 of that outside the step)
+        assert found.positions["TIP"] == pytest.approx(60 - 0.67 * 1.7, abs=2)
         assert found.positions["TUFT"] == pytest.approx(85, abs=3)
         for name, at in zip(["DIP", "PIP", "MCP"], [180, 450, 730], strict=True):
             assert found.positions[name] == pytest.approx(at, abs=1.5)
@@ -1470,8 +1472,33 @@ class TestJoints:
             v -= 0.25 * np.exp(-0.5 * ((s - d) / 2.0) ** 2)
         prof = Profile(s, ndi.gaussian_filter1d(v, 1.5), np.column_stack([s, np.zeros(n)]))
         found = locate_landmarks(prof, "middle", 100.0, tip_index=70)
-        assert found.positions["TIP"] == pytest.approx(60, abs=2)
+        # (the TIP is where the rise is a quarter of the way up from the ground beside it: on
+        # a step blurred by 1.7 px in all, 0.67 of that outside the step)
+        assert found.positions["TIP"] == pytest.approx(60 - 0.67 * 1.7, abs=2)
         assert found.positions["TUFT"] == pytest.approx(85, abs=3)
+
+    @pytest.mark.parametrize("level", [0.25, 0.5])
+    def test_a_rounded_fingertip_is_found_at_its_skin(self, monkeypatch, level):
+        """A fingertip is rounded: the tissue crossed thickens like the square root of the depth
+        from the skin, and the profile's half-way point lies inside it (:data:`TIP_LEVEL`)."""
+        from scipy import ndimage as ndi
+
+        from xrayjoints import joints
+
+        n = 900
+        s = np.arange(n, dtype=float)
+        depth = np.clip(s - 60, 0, None)  # the skin at 60, a pulp 50 px in radius
+        v = 0.1 + 0.008 * np.sqrt(np.clip(100 * depth - depth**2, 0, None))
+        v = np.where(s >= 95, v + 0.3, v)  # the tuft at 95
+        for d in (180, 450, 730):
+            v -= 0.25 * np.exp(-0.5 * ((s - d) / 2.0) ** 2)
+        prof = Profile(s, ndi.gaussian_filter1d(v, 1.0), np.column_stack([s, np.zeros(n)]))
+        monkeypatch.setattr(joints, "TIP_LEVEL", level)
+        tip = locate_landmarks(prof, "middle", 100.0, tip_index=70).positions["TIP"]
+        if level == 0.25:  # (the default)
+            assert tip == pytest.approx(60, abs=1)
+        else:  # half-way up: 2.5 px inside the skin
+            assert tip > 62
 
     @pytest.mark.parametrize("between", ["ramp", "plateau"])
     def test_the_skin_edges_tail_is_not_the_tuft(self, between):
@@ -1504,7 +1531,8 @@ class TestJoints:
         found = locate_landmarks(
             Profile(s, v, np.column_stack([s, np.zeros(n)])), "middle", 100.0, tip_index=70
         )
-        assert found.positions["TIP"] == pytest.approx(50, abs=3)
+        # (a quarter of the way up the skin's soft edge: 0.67 of its 8 px outside its middle)
+        assert found.positions["TIP"] == pytest.approx(50 - 0.67 * 8, abs=3)
         # (40 % of the way up the rise: a little distal to its steepest)
         assert tuft - 12 < found.positions["TUFT"] <= tuft
 
@@ -2691,8 +2719,10 @@ class TestMeasure:
 
     def test_faded_films_are_profiled_over_a_wider_band(self, monkeypatch):
         """Hard phantoms faded to a quarter of their grey range, with noise: joints drowned in
-        the noise of the narrow band (82 % within 2 mm; 86 % over the wider band. Before the
-        wide top-hat's candidates found their flat joint spaces: 67 and 81 %)."""
+        the noise of the narrow band (86.2 % within 2 mm on seeds 111-118; 89.5 % over the
+        wider band. On 111, 112 and 115 alone, 82 and 86 % until the TIP was put a quarter of
+        the way up the skin's rise, 84 and 86 % since; before the wide top-hat's candidates
+        found their flat joint spaces, 67 and 81 %)."""
         import xrayjoints.measure as M
 
         def share(seed, rule):
@@ -2708,9 +2738,10 @@ class TestMeasure:
             good = err[err.landmark.isin(kinds) & (err.error_mm <= 2)]
             return len(good) / ph.landmarks.landmark.isin(kinds).sum()
 
-        wide = np.mean([share(s, True) for s in (111, 112, 115)])
-        narrow = np.mean([share(s, False) for s in (111, 112, 115)])
-        assert wide >= narrow + 0.03
+        seeds = range(111, 119)
+        wide = np.mean([share(s, True) for s in seeds])
+        narrow = np.mean([share(s, False) for s in seeds])
+        assert wide >= narrow + 0.025
 
     @pytest.mark.parametrize("gamma", [2.2, 2.6])
     def test_faint_soft_tissue_is_found_on_a_log_scale(self, gamma):

@@ -251,12 +251,13 @@ def _half_crossing(
     lo: float,
     hi: float,
     default: float | None = None,
+    share: float = 0.5,
 ) -> float:
-    """Arc length where `values` first crosses (lo+hi)/2 going from i0 to i1.
+    """Arc length where `values` first crosses lo + `share` * (hi - lo) going from i0 to i1.
 
-    Without a crossing: `default`, else the arc length at `i0`.
+    Half-way by default. Without a crossing: `default`, else the arc length at `i0`.
     """
-    half = 0.5 * (lo + hi)
+    half = lo + share * (hi - lo)
     rng = range(i0, i1) if i1 > i0 else range(i0, i1, -1)
     nxt = 1 if i1 > i0 else -1
     for i in rng:
@@ -303,6 +304,18 @@ SKIN_RISE_REACH = 0.2
 #: The rise onto the bone goes on from the TUFT window's start when the profile's slope stays
 #: above this share of the steepest rise further in (no pulp plateau between them).
 TUFT_RAMP = 0.15
+
+
+#: The TIP is where the profile has risen this share of the way from the ground to the pulp just
+#: inside the skin. A fingertip is rounded: the tissue an X-ray crosses thickens from nothing at
+#: the skin like the square root of the depth, so the intensity rises steeply at first and then
+#: slowly, and its half-way point lies inside the skin: on phantoms of seeds 63000-63199 the
+#: TIPs found half-way lay 0.45 mm inside on average (realistic; hard 0.50 mm), a quarter of the
+#: way up 0.19 mm (0.28 mm), their median errors 0.67 -> 0.55 mm (0.68 -> 0.58 mm). A tenth of
+#: the way goes into the ground's noise (on seeds 65000-65059 it overshoots by 0.12 mm and its
+#: median error on the hard ones rises again); on a blurred step, the quarter lies 0.67 of the
+#: blur outside the step.
+TIP_LEVEL = 0.25
 
 
 def _tuft_rise(grad: np.ndarray, i_skin: int, a: int, b: int) -> int:
@@ -419,7 +432,21 @@ def locate_landmarks(
     soft = _median(v[j0 : j1 + 1])
     if soft - bg < 3 * noise:
         out.warnings.append(("low-contrast", f"the {finger}'s skin edge is barely visible"))
-    s_tip = _half_crossing(v, s, max(0, i_skin - px(0.15)), min(n - 2, i_skin + px(0.15)), bg, soft)
+    # the skin's edge: where the rise is a quarter of the way up (TIP_LEVEL), from the ground
+    # just beyond it (0.1-0.2 widths out: a ground that darkens or brightens towards the film's
+    # edge has another level there than at the profile's start), searched from the rise's
+    # steepest point outwards, or inwards where that point lies lower still
+    near = v[max(first, i_skin - px(0.2)) : max(first, i_skin - px(0.1))]
+    ground = _median(near) if len(near) >= 2 else bg
+    level = ground + TIP_LEVEL * (soft - ground)
+    if v[i_skin] >= level:
+        s_tip = _half_crossing(
+            v, s, i_skin, max(0, i_skin - px(0.15)), ground, soft, share=TIP_LEVEL
+        )
+    else:
+        s_tip = _half_crossing(
+            v, s, i_skin, min(n - 2, i_skin + px(0.15)), ground, soft, share=TIP_LEVEL
+        )
     out.positions["TIP"] = s_tip
     out.skin_levels = (bg, soft)
     out.confidence["TIP"] = float(np.clip((soft - bg) / (8 * noise), 0.05, 1.0))

@@ -38,6 +38,7 @@ from .io import Radiograph
 from .joints import (
     JOINT_STATIONS,
     NEAR_STATIONS,
+    TIP_LEVEL,
     Profile,
     _mc_ratio,
     centre_on_bone,
@@ -1513,8 +1514,9 @@ def _tip_on_the_line(
     there can bend towards the neighbour in its last millimetres: its TIP then lies on the
     side of the pulp (realistic phantoms 13015's ring and 45016's index, 6.2 and 5.0 mm off,
     62 and 49 degrees off the distal phalanx' line). Past :data:`TIP_TURN_DEG`, the TIP is
-    where that line, from the TUFT, first falls half-way from the pulp's level to the
-    ground's (`levels`, as the axis' profile gave them at its TIP, `tip`). None when the TIP
+    where that line, from the TUFT, first falls to the skin's level, :data:`TIP_LEVEL` of the
+    way from the ground's to the pulp's (`levels`, as the axis' profile gave them at its TIP,
+    `tip`). None when the TIP
     lies within that angle, or no such fall is found within 0.8 widths.
     """
     at = {lm.name: np.array([lm.y, lm.x]) for lm in landmarks}
@@ -1524,7 +1526,7 @@ def _tip_on_the_line(
     if _angle_between(tuft - dip, np.asarray(tip, float) - tuft) <= TIP_TURN_DEG:
         return None
     u = (tuft - dip) / (float(np.hypot(*(tuft - dip))) + 1e-12)
-    half = 0.5 * (levels[0] + levels[1])
+    half = levels[0] + TIP_LEVEL * (levels[1] - levels[0])
     step = max(0.5, 0.01 * width)
     ray = sample_profile(
         pixels, np.array([tuft, tuft + 0.8 * width * u]), band=0.05 * width, step=step, lines=3
