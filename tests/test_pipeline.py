@@ -2335,6 +2335,27 @@ class TestMeasure:
             assert not split
             assert len(set(joints.finger)) == 4
 
+    @pytest.mark.parametrize("wide", [1.45, 1.6])
+    def test_a_pair_one_and_a_half_times_as_wide_is_split(self, monkeypatch, wide):
+        """Realistic phantom 65040: middle and ring touch along their length, one digit 1.59
+        times as wide as the others give (named the ring; the middle missing, the ring 18 mm
+        off). At the former :data:`PAIR_WIDE` of 1.6 it was not split; at 1.45 every joint of
+        the five lies within 0.6 mm."""
+        from xrayjoints import measure as M
+
+        monkeypatch.setattr(M, "PAIR_WIDE", wide)
+        ph = make_phantom(65040, preset="realistic")
+        m = measure(Radiograph(ph.pixels, ph.spacing_mm, None, {}))
+        err, _ = _errors_mm(m, ph)
+        joints = err[err.landmark.isin(["MCP", "PIP", "DIP", "IP"])]
+        split = [i for i in m.issues if i.code == "pair-split"]
+        if wide == 1.45:  # (the default)
+            assert set(joints.finger) == {"thumb", "index", "middle", "ring", "little"}
+            assert joints.error_mm.max() < 1.0, joints.to_dict("records")
+            assert len(split) == 1 and "the middle and the ring" in split[0].message
+        else:
+            assert not split and "middle" not in set(joints.finger)
+
     @pytest.mark.parametrize("rule", [True, False])
     def test_an_mcp_on_a_physis_moves_to_its_joint_on_a_hard_phantom(self, monkeypatch, rule):
         """Hard phantom 64044 (a child): the little finger's MCP was taken on the physis of its

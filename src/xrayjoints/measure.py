@@ -907,8 +907,11 @@ _WIDTH_SHARE = {f: DIGIT_WIDTH_MM[f][0] / DIGIT_WIDTH_MM["index"][0] for f in FI
 
 #: A finger whose mask is this many times as wide as the hand's other fingers give for it (with
 #: the usual width ratios), in a hand with one finger missing, is two fingers touching along
-#: their length (:func:`xrayjoints.axes.split_pair`).
-PAIR_WIDE = 1.6
+#: their length (:func:`xrayjoints.axes.split_pair`). Two touching fingers overlap a little in
+#: the projection: realistic phantom 65040's pair was 1.59 times as wide, and at 1.6 it was not
+#: split. At 1.45 no phantom of the hard and realistic sets measured loses a point (the split is
+#: kept only when the five digits then agree: :func:`_split_agrees`).
+PAIR_WIDE = 1.45
 
 
 def _wide_pair(
