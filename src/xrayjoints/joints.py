@@ -132,7 +132,7 @@ class DigitLandmarks:
     warnings : list of (code, message)
         Doubts about this digit.
     skin_levels : (float, float) or None
-        The profile's level on the ground beyond the skin and on the soft tissue just
+        The profile's level on the ground just beyond the skin and on the soft tissue just
         inside it, as the TIP was found between them.
     """
 
@@ -438,17 +438,11 @@ def locate_landmarks(
     # steepest point outwards, or inwards where that point lies lower still
     near = v[max(first, i_skin - px(0.2)) : max(first, i_skin - px(0.1))]
     ground = _median(near) if len(near) >= 2 else bg
-    level = ground + TIP_LEVEL * (soft - ground)
-    if v[i_skin] >= level:
-        s_tip = _half_crossing(
-            v, s, i_skin, max(0, i_skin - px(0.15)), ground, soft, share=TIP_LEVEL
-        )
-    else:
-        s_tip = _half_crossing(
-            v, s, i_skin, min(n - 2, i_skin + px(0.15)), ground, soft, share=TIP_LEVEL
-        )
+    edge = ground + TIP_LEVEL * (soft - ground)
+    end = max(0, i_skin - px(0.15)) if v[i_skin] >= edge else min(n - 2, i_skin + px(0.15))
+    s_tip = _half_crossing(v, s, i_skin, end, ground, soft, share=TIP_LEVEL)
     out.positions["TIP"] = s_tip
-    out.skin_levels = (bg, soft)
+    out.skin_levels = (ground, soft)
     out.confidence["TIP"] = float(np.clip((soft - bg) / (8 * noise), 0.05, 1.0))
 
     # --- TUFT: the rise from soft tissue to bone, 0.08-0.6 widths proximal to the skin
