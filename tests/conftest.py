@@ -5,6 +5,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
+
+# no per-example deadline anywhere: these tests check results, not time (speed is measured by
+# the benchmark scripts), and a loaded 2-core CI machine made examples of the two tests that
+# had no settings of their own exceed hypothesis' default 200 ms ("DeadlineExceeded")
+settings.register_profile("xrayjoints", deadline=None)
+settings.load_profile("xrayjoints")
 
 ROOT = Path(__file__).resolve().parents[1]
 FIXTURES = ROOT / "fixtures"
