@@ -1477,6 +1477,35 @@ class TestJoints:
         assert found.positions["TIP"] == pytest.approx(60 - 0.67 * 1.7, abs=2)
         assert found.positions["TUFT"] == pytest.approx(85, abs=3)
 
+    @pytest.mark.parametrize("ground", ["flat", "bump"])
+    def test_a_faint_pulp_is_the_skin_not_the_bone(self, ground):
+        """Hard phantom 63183's middle: a pulp rising 0.03 over 0.3 widths from a flat ground,
+        then the bone's step, far steeper. The gentle rise is the skin's (PULP_GROUND), and the
+        TUFT is at the bone's step; the TIP and TUFT had been put on the bone's tip and inside
+        the phalanx. A bump of the ground that falls back to it before the skin (RSNA 1437's
+        thumb, shifted by half a pixel, took one for the pulp when this was tried without that
+        condition) is no pulp."""
+        from scipy import ndimage as ndi
+
+        n = 900
+        s = np.arange(n, dtype=float)
+        if ground == "flat":  # the skin at 40, the pulp rising like the square root of depth
+            depth = np.clip(s - 40, 0, None)
+            v = 0.0006 * np.sqrt(np.clip(120 * depth - depth**2, 0, None))
+            skin = 40
+        else:  # a bump at 20-36, after a flat ground, that falls back; the skin a step at 50
+            v = 0.02 * np.exp(-0.5 * ((s - 28) / 4.0) ** 2) + np.where(s >= 50, 0.12, 0.0)
+            skin = 50
+        v = np.where(s >= 72, v + 0.12 + 0.0002 * (s - 72), v)  # the bone's tip at 72
+        for d in (200, 470, 750):
+            v -= 0.05 * np.exp(-0.5 * ((s - d) / 2.0) ** 2)
+        noise = np.random.default_rng(0).normal(0, 0.0005, n)
+        prof = Profile(s, ndi.gaussian_filter1d(v, 1.0) + noise, np.column_stack([s, np.zeros(n)]))
+        found = locate_landmarks(prof, "middle", 110.0, tip_index=80)
+        assert found.positions["TIP"] == pytest.approx(skin, abs=2)
+        if ground == "flat":
+            assert found.positions["TUFT"] == pytest.approx(72, abs=2)
+
     @pytest.mark.parametrize("level", [0.25, 0.5])
     def test_a_rounded_fingertip_is_found_at_its_skin(self, monkeypatch, level):
         """A fingertip is rounded: the tissue crossed thickens like the square root of the depth

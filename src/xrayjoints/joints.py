@@ -306,6 +306,20 @@ SKIN_RISE_REACH = 0.2
 TUFT_RAMP = 0.15
 
 
+#: A rise from the ground gentler than :data:`SKIN_STEP` of the steepest is still the skin, a
+#: faint pulp's, when the ground before it is flat over this many digit widths (its 90th
+#: percentile within 3 times the noise of its level: a ramp of the ground rises up to the
+#: crossing), the profile stays above the skin's level from there to the steep step, and that
+#: step is the bone's: no clear rise follows it within 0.08-0.5 widths (after a ramp of the
+#: ground, the steep step is the skin's, and the tuft's rise follows it: RSNA 1707's thumb,
+#: turned 30 and 60 degrees, had its TUFT moved from 5.4 to 10-12 % off without this). On hard
+#: phantom 63183 the middle finger's pulp rose 0.05 over 0.3 widths against a bone step of 0.1
+#: in 0.03: the TIP was put on the bone's tip and the TUFT inside the phalanx, 4.8 and 7.8 mm
+#: off, with no warning (now 2.1 and 0.2 mm; the film's ground is clipped to black there, and
+#: the pulp's edge with it).
+PULP_GROUND = 0.1
+
+
 #: The TIP is where the profile has risen this share of the way from the ground to the pulp just
 #: inside the skin. A fingertip is rounded: the tissue an X-ray crosses thickens from nothing at
 #: the skin like the square root of the depth, so the intensity rises steeply at first and then
@@ -408,6 +422,7 @@ def locate_landmarks(
         (i for i in range(first, len(above) - run) if above[i : i + run].all()),
         int(np.argmax(grad[: hi_tip + 1])),
     )
+    i_cross = i_skin
     # the steepest point of that rise
     a0, a1 = max(0, i_skin - px(0.05)), min(n - 2, i_skin + px(0.1))
     i_skin = a0 + int(np.argmax(grad[a0 : a1 + 1]))
@@ -425,7 +440,19 @@ def locate_landmarks(
             & (steep >= 0.5 * ahead)  # (ahead: the steepest of the next 0.08 widths)
         )
         steps = np.flatnonzero(peak[a1:]) + a1
-        if len(steps):
+        # ... unless the rise is a faint pulp's: it leaves a flat ground (no ramp before it)
+        # and stays above the ground's level up to that step, the bone's (PULP_GROUND)
+        flat = v[first : max(first, i_cross - px(PULP_GROUND))]
+        pulp = (
+            len(steps) > 0
+            and len(flat) >= px(PULP_GROUND)
+            and _percentile(flat, 90) - bg < 3 * noise
+            and float(v[i_cross : steps[0]].min(initial=np.inf)) > level
+            # (and that step is the bone's: no rise onto a tuft follows it, as one follows
+            # the skin's step after a ramp of the ground)
+            and float(grad[steps[0] + px(0.08) : steps[0] + px(0.5)].max(initial=0.0)) < clear
+        )
+        if len(steps) and not pulp:
             i_skin = int(steps[0])
     # the soft-tissue plateau just inside
     j0, j1 = min(n - 1, i_skin + px(0.05)), min(n - 1, i_skin + px(0.1))
@@ -451,7 +478,9 @@ def locate_landmarks(
     # a rounded tip seen through more and more tissue) still rises there more steeply than a
     # faint tuft further in. (A rise that runs on into the bone's leaves the start alone.)
     reach = min(b, i_skin + px(SKIN_RISE_REACH))
-    done = np.flatnonzero(grad[a : reach + 1] < SKIN_RISE_END * grad[i_skin])
+    # (or where a steeper rise than the skin's begins: a faint pulp's before the bone's)
+    rise = grad[a : reach + 1]
+    done = np.flatnonzero((rise < SKIN_RISE_END * grad[i_skin]) | (rise > grad[i_skin]))
     if len(done):
         a += int(done[0])
     i_tuft = _tuft_rise(grad, i_skin, a, b)
