@@ -441,7 +441,7 @@ def locate_landmarks(
         )
         steps = np.flatnonzero(peak[a1:]) + a1
         # ... unless the rise is a faint pulp's: it leaves a flat ground (no ramp before it)
-        # and stays above the ground's level up to that step, the bone's (PULP_GROUND)
+        # and stays above the skin's level up to that step, the bone's (PULP_GROUND)
         flat = v[first : max(first, i_cross - px(PULP_GROUND))]
         pulp = (
             len(steps) > 0
