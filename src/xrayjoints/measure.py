@@ -905,6 +905,17 @@ def _measure_once(
 _WIDTH_SHARE = {f: DIGIT_WIDTH_MM[f][0] / DIGIT_WIDTH_MM["index"][0] for f in FINGERS}
 
 
+def _as_others_give(values: dict[str, float]) -> dict[str, float]:
+    """Each digit's value as the hand's other digits give it: the median of theirs.
+
+    (A digit alone gives its own.) For widths divided by the usual width ratios
+    (:data:`_WIDTH_SHARE`), the width each digit should have, in those units.
+    """
+    return {
+        f: float(np.median([u for g, u in values.items() if g != f] or [values[f]])) for f in values
+    }
+
+
 #: A finger whose mask is this many times as wide as the hand's other fingers give for it (with
 #: the usual width ratios), in a hand with one finger missing, is two fingers touching along
 #: their length (:func:`xrayjoints.axes.split_pair`). Two touching fingers overlap a little in
@@ -927,7 +938,8 @@ def _wide_pair(
     if "thumb" not in fingers or len(named) != 3:
         return None
     unit = {f: fingers[f].width / _WIDTH_SHARE[f] for f in named}
-    ratio = {f: unit[f] / float(np.median([u for g, u in unit.items() if g != f])) for f in named}
+    given = _as_others_give(unit)
+    ratio = {f: unit[f] / given[f] for f in named}
     wide = max(ratio, key=ratio.get)
     if ratio[wide] < PAIR_WIDE or fingers[wide].cut:
         return None
@@ -981,13 +993,12 @@ def _measure_named(
     """
     # a digit's mask can be partly lost (touching neighbours, faint soft tissue): check each
     # width against the hand's other digits and the usual width ratios between digits
-    expected = _WIDTH_SHARE
     seen = _digit_widths(pixels, fingers, hm.scale)
-    unit = {f: seen[f] / expected[f] for f in fingers}
+    unit = {f: seen[f] / _WIDTH_SHARE[f] for f in fingers}
+    given = _as_others_give(unit)
     widths = {}
     for finger in (f for f in FINGERS if f in fingers):
-        others = [u for f, u in unit.items() if f != finger] or [unit[finger]]
-        typical = float(np.median(others)) * expected[finger]
+        typical = given[finger] * _WIDTH_SHARE[finger]
         # (a width across the skin, wider than the mask's, may take in a neighbour's soft
         # tissue: it may not make the digit much wider than the others say it is)
         skin = seen[finger] > fingers[finger].width / hm.scale + 1e-6
@@ -1519,8 +1530,8 @@ def _tip_on_the_line(
     62 and 49 degrees off the distal phalanx' line). Past :data:`TIP_TURN_DEG`, the TIP is
     where that line, from the TUFT, first falls to the skin's level, :data:`TIP_LEVEL` of the
     way from the ground's to the pulp's (`levels`, as the axis' profile gave them at its TIP,
-    `tip`). None when the TIP
-    lies within that angle, or no such fall is found within 0.8 widths.
+    `tip`). None when the TIP lies within that angle, or no such fall is found within 0.8
+    widths.
     """
     at = {lm.name: np.array([lm.y, lm.x]) for lm in landmarks}
     if "DIP" not in at or "TUFT" not in at:
